@@ -1,0 +1,443 @@
+"""Stage 1: Augmented Random Search (ARS V2-t, Mania et al. 2018) finds a linear policy that
+makes the Go1 jump, from the sparse end-of-episode reward alone (paper Sec. II-B-1, II-C).
+
+The algorithm, one iteration j:
+
+    sample N directions delta_k ~ N(0, I), the shape of the policy parameters theta
+    for each k, run one episode with theta + nu delta_k and one with theta - nu delta_k
+        (every action goes through the stage-1 controller: 3 Hz filter + behaviour selector,
+         observations through the normaliser (mu, sigma) frozen for this iteration)
+    rank the directions by max(r_k+, r_k-), keep the top b
+    sigma_R = std of the 2b returns kept
+    theta <- theta + alpha / (b sigma_R) sum_top (r_k+ - r_k-) delta_k
+    update (mu, sigma) with every state visited in the iteration
+
+Paper symbols -> names here: N n_directions, b n_top, alpha step_size, nu delta_std,
+theta (W, b) or (W1, b1, W2, b2) for --policy mlp, mu / sigma obs_mean / obs_std.
+
+    python ars.py --task jump_in_place --robot springs --seed 1
+    python ars.py --task jump_in_place --robot springs --seed 1 --resume    # continue a run
+
+A run folder runs/<task>_<robot>_stage1_<policy>_seed<seed>/ holds config.json, progress.csv,
+checkpoint.npz (for --resume) and policy.npz (W, b, normaliser, config: what evaluate.py and
+ppo.py load). Each episode is seeded from (seed, iteration, direction, sign), so a run is
+deterministic for a given seed whatever the number of workers. On two cores a jump task takes
+about 15-25 minutes for 2-3 M environment steps.
+"""
+import argparse
+import csv
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+from dataclasses import asdict, dataclass, fields
+from multiprocessing.connection import wait
+
+import numpy as np
+
+import go1_env
+from go1_env import OBS_DIM, ACT_DIM, Go1Env, Stage1Controller, check_task
+
+
+@dataclass
+class Config:
+    """ARS stage-1 settings; every field is a command-line flag."""
+
+    task: str = "jump_in_place"  # jump_in_place | jump_forward | pronk | backflip
+    robot: str = "springs"  # springs | rigid
+    policy: str = "linear"  # linear (the paper) | mlp (one hidden layer of 64 tanh units, Fig. 6)
+    seed: int = 1  # seeds directions, initial weights and every episode's observation noise
+    n_directions: int = 40  # N: random directions per iteration (reference sec. 7)
+    n_top: int = 30  # b: best directions used in the update
+    step_size: float = 0.03  # alpha
+    delta_std: float = 0.025  # nu: exploration noise std
+    max_env_steps: int = 5_000_000  # training budget in environment (policy) steps
+    workers: int = 0  # rollout processes; 0 = number of cores
+    eval_episodes: int = 2  # episodes of the unperturbed policy per iteration (logged only)
+    obs_noise: bool = True  # white observation noise (reference sec. 3), training and evaluation
+    out: str = "runs"  # parent folder of the run folder
+    run_dir: str = ""  # run folder; empty = <out>/<task>_<robot>_stage1_<policy>_seed<seed>
+    resume: bool = False  # continue from the run folder's checkpoint
+    overwrite: bool = False  # write into an existing run folder, replacing its files
+
+
+ROBOTS = ("springs", "rigid")
+MLP_HIDDEN = 64
+
+
+def validate(cfg):
+    """One clear sentence for each bad setting."""
+    check_task(cfg.task)
+    if cfg.robot not in ROBOTS:
+        raise ValueError(f"unknown robot {cfg.robot!r}; choose one of {', '.join(ROBOTS)}")
+    if cfg.policy not in go1_env.POLICY_KINDS:
+        raise ValueError(f"unknown policy {cfg.policy!r}; choose one of {', '.join(go1_env.POLICY_KINDS)}")
+    for name in ("n_directions", "n_top", "max_env_steps"):
+        if getattr(cfg, name) <= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    for name in ("step_size", "delta_std"):
+        if not getattr(cfg, name) > 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    if cfg.workers < 0:
+        raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
+    if cfg.eval_episodes < 0:
+        raise ValueError(f"--eval-episodes must be zero or positive, got {cfg.eval_episodes}")
+    if cfg.n_top > cfg.n_directions:
+        raise ValueError(f"--n-top ({cfg.n_top}) cannot exceed --n-directions ({cfg.n_directions})")
+    if cfg.resume and cfg.overwrite:
+        raise ValueError("choose either --resume or --overwrite, not both")
+
+
+# --- policy parameters as one flat vector theta ------------------------------------------------
+def param_shapes(kind):
+    if kind == "linear":
+        return {"W": (ACT_DIM, OBS_DIM), "b": (ACT_DIM,)}
+    return {"W1": (MLP_HIDDEN, OBS_DIM), "b1": (MLP_HIDDEN,), "W2": (ACT_DIM, MLP_HIDDEN), "b2": (ACT_DIM,)}
+
+
+def initial_theta(kind, rng):
+    """Linear: zeros, as in ARS. MLP: random first layer (zeros would be a saddle), zero output."""
+    if kind == "linear":
+        return np.zeros(sum(math.prod(s) for s in param_shapes(kind).values()))
+    parts = {k: np.zeros(s) for k, s in param_shapes(kind).items()}
+    parts["W1"] = rng.normal(0.0, 1.0 / math.sqrt(OBS_DIM), size=parts["W1"].shape)
+    return np.concatenate([v.ravel() for v in parts.values()])
+
+
+def unflatten(theta, kind):
+    out, i = {}, 0
+    for name, shape in param_shapes(kind).items():
+        n = math.prod(shape)
+        out[name] = theta[i:i + n].reshape(shape)
+        i += n
+    assert i == theta.size, (i, theta.size)
+    return out
+
+
+def policy_params(theta, kind, obs_mean, obs_std):
+    params = unflatten(theta, kind)
+    params.update(kind=kind, obs_mean=obs_mean, obs_std=obs_std)
+    return params
+
+
+# --- observation normaliser (running mean / variance, merged from workers) -----------------------
+class Normalizer:
+    """Running mean and variance of observations from (count, sum, sum of squares) batches."""
+
+    def __init__(self, dim):
+        self.n, self.mean, self.m2 = 0, np.zeros(dim), np.zeros(dim)
+
+    def update(self, count, total, total_sq):
+        """Merge a batch given by its count, sum and sum of squares (Chan et al.)."""
+        if count == 0:
+            return
+        b_mean = total / count
+        b_m2 = total_sq - count * b_mean ** 2
+        n = self.n + count
+        delta = b_mean - self.mean
+        self.mean = self.mean + delta * count / n
+        self.m2 = self.m2 + np.maximum(b_m2, 0.0) + delta ** 2 * self.n * count / n
+        self.n = n
+
+    @property
+    def std(self):
+        if self.n < 2:
+            return np.ones_like(self.mean)
+        std = np.sqrt(self.m2 / self.n)
+        return np.where(std < 1e-8, 1.0, std)
+
+
+# --- the ARS update, Alg. 1 line 7 (V2-t) -------------------------------------------------------
+def ars_update(theta, deltas, r_plus, r_minus, n_top, step_size):
+    """theta + alpha / (b sigma_R) sum_{k in top b} (r_k+ - r_k-) delta_k.
+
+    deltas (N, P); r_plus, r_minus (N,). Directions ranked by max(r+, r-); sigma_R is the std of
+    the 2b returns used. Returns (new theta, indices of the top directions)."""
+    assert deltas.shape[0] == r_plus.shape[0] == r_minus.shape[0]
+    score = np.maximum(r_plus, r_minus)
+    top = np.argsort(-score, kind="stable")[:n_top]
+    used = np.concatenate([r_plus[top], r_minus[top]])
+    sigma_r = used.std()
+    if sigma_r < 1e-8:
+        sigma_r = 1.0  # all returns equal: the step is zero anyway, avoid 0/0
+    step = (r_plus[top] - r_minus[top]) @ deltas[top]
+    return theta + step_size / (n_top * sigma_r) * step, top
+
+
+# --- rollouts in worker processes ------------------------------------------------------------------
+def episode_seed(seed, iteration, job):
+    return int(np.random.SeedSequence([seed, iteration, job]).generate_state(1)[0])
+
+
+def rollout(env, params, seed):
+    """One episode; returns its return, steps, observation statistics and metrics."""
+    controller = Stage1Controller(params, env.home_action, env.task_name)
+    obs, info = env.reset(seed=seed)
+    controller.reset()
+    total, steps = 0.0, 0
+    s_sum, s_sq = np.zeros(OBS_DIM), np.zeros(OBS_DIM)
+    while True:
+        s_sum += obs[:OBS_DIM]
+        s_sq += obs[:OBS_DIM] ** 2
+        info["pitch0"] = env.pitch0
+        action, landing = controller.act(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action, landing=landing)
+        total += reward
+        steps += 1
+        if terminated or truncated:
+            return {"return": total, "steps": steps, "obs_sum": s_sum, "obs_sq": s_sq,
+                    "metrics": info["metrics"]}
+
+
+def worker_main(index, conn, task, springs, obs_noise):
+    """Owns one env; answers (job_id, params, seed) with (job_id, result) until told to stop."""
+    try:
+        env = Go1Env(task, springs=springs, obs_noise=obs_noise, seed=index)
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            job_id, params, seed = msg
+            conn.send(("ok", job_id, rollout(env, params, seed)))
+    except (EOFError, KeyboardInterrupt):
+        pass
+    except Exception as e:  # report, then die: the parent stops the run with this message
+        conn.send(("error", index, f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
+
+
+class WorkerPool:
+    """Worker processes each owning a Go1Env; jobs handed out one at a time to whoever is free.
+
+    A worker that dies or raises stops the run within seconds with its index and error."""
+
+    def __init__(self, n, task, springs, obs_noise):
+        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        self.procs, self.conns = [], []
+        for i in range(n):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=worker_main, args=(i, child, task, springs, obs_noise), daemon=True)
+            p.start()
+            child.close()
+            self.procs.append(p)
+            self.conns.append(parent)
+
+    def run(self, jobs):
+        """jobs: list of (params, seed). Returns the results in job order."""
+        results = [None] * len(jobs)
+        pending = list(enumerate(jobs))[::-1]
+        busy = {}
+        for i, conn in enumerate(self.conns):
+            if pending:
+                job_id, (params, seed) = pending.pop()
+                conn.send((job_id, params, seed))
+                busy[i] = job_id
+        while busy:
+            ready = wait([self.conns[i] for i in busy] + [self.procs[i].sentinel for i in busy], timeout=5.0)
+            for i in list(busy):
+                conn = self.conns[i]
+                if conn in ready or conn.poll():
+                    try:
+                        msg = conn.recv()
+                    except EOFError:
+                        raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
+                    if msg[0] == "error":
+                        raise RuntimeError(f"worker {msg[1]} failed: {msg[2]}")
+                    results[msg[1]] = msg[2]
+                    del busy[i]
+                    if pending:
+                        job_id, (params, seed) = pending.pop()
+                        conn.send((job_id, params, seed))
+                        busy[i] = job_id
+                elif not self.procs[i].is_alive():
+                    raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})")
+        return results
+
+    def close(self):
+        for conn in self.conns:
+            try:
+                conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self.procs:
+            p.join(timeout=2.0)
+            if p.is_alive():
+                p.terminate()
+
+
+# --- files --------------------------------------------------------------------------------------------
+PROGRESS_FIELDS = ["iteration", "env_steps", "wall_time", "mean_return", "max_return", "eval_return",
+                   "max_height", "distance", "success"]
+
+
+def save_npz_atomic(path, **arrays):
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def write_json_atomic(path, obj):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(obj, f, indent=2)
+    os.replace(tmp, path)
+
+
+def save_checkpoint(path, theta, norm, iteration, env_steps, wall_time):
+    save_npz_atomic(path, theta=theta, norm_n=np.array(norm.n), norm_mean=norm.mean, norm_m2=norm.m2,
+                    iteration=np.array(iteration), env_steps=np.array(env_steps),
+                    wall_time=np.array(wall_time))
+
+
+def load_checkpoint(path, theta_size):
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            ck = {k: f[k] for k in f.files}
+    except Exception as e:
+        raise ValueError(f"checkpoint {path} cannot be read ({type(e).__name__}); start again with --overwrite") from None
+    if ck["theta"].shape != (theta_size,):
+        raise ValueError(f"checkpoint {path} holds {ck['theta'].size} parameters, this config needs {theta_size}")
+    return ck
+
+
+def prepare_run_dir(cfg):
+    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_{cfg.policy}_seed{cfg.seed}")
+    ckpt = os.path.join(run_dir, "checkpoint.npz")
+    if cfg.resume:
+        if not os.path.isfile(ckpt):
+            raise ValueError(f"--resume: no checkpoint in {run_dir}")
+        with open(os.path.join(run_dir, "config.json")) as f:
+            saved = json.load(f)
+        for key in ("task", "robot", "policy", "seed", "n_directions", "n_top", "step_size", "delta_std"):
+            if saved.get(key) != getattr(cfg, key):
+                raise ValueError(f"--resume: the run in {run_dir} has {key}={saved.get(key)!r}, "
+                                 f"not {getattr(cfg, key)!r}")
+    elif os.path.exists(run_dir) and os.listdir(run_dir) and not cfg.overwrite:
+        raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
+    try:
+        os.makedirs(run_dir, exist_ok=True)
+        probe = os.path.join(run_dir, ".write_test")
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError as e:
+        raise ValueError(f"cannot write to run folder {run_dir}: {e.strerror}") from None
+    return run_dir
+
+
+# --- main ----------------------------------------------------------------------------------------------
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description="Stage 1: ARS for the Go1 jumps (see the module docstring).")
+    for f in fields(Config):
+        flag = "--" + f.name.replace("_", "-")
+        if f.type is bool or isinstance(f.default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            parser.add_argument(flag, type=type(f.default), default=f.default)
+    args = parser.parse_args(argv)
+    return Config(**vars(args))
+
+
+def train(cfg):
+    validate(cfg)
+    run_dir = prepare_run_dir(cfg)
+    n_workers = cfg.workers or os.cpu_count() or 1
+    springs = cfg.robot == "springs"
+    rng = np.random.default_rng(cfg.seed)
+    theta = initial_theta(cfg.policy, rng)
+    norm = Normalizer(OBS_DIM)
+    iteration, env_steps, wall_offset = 0, 0, 0.0
+    ckpt_path = os.path.join(run_dir, "checkpoint.npz")
+    progress_path = os.path.join(run_dir, "progress.csv")
+    if cfg.resume:
+        ck = load_checkpoint(ckpt_path, theta.size)
+        theta = ck["theta"]
+        norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"], ck["norm_m2"]
+        iteration, env_steps, wall_offset = int(ck["iteration"]), int(ck["env_steps"]), float(ck["wall_time"])
+        # keep only the progress rows the checkpoint covers
+        with open(progress_path) as f:
+            rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= iteration]
+        with open(progress_path, "w", newline="") as f:
+            w = csv.DictWriter(f, PROGRESS_FIELDS)
+            w.writeheader()
+            w.writerows(rows)
+        print(f"resuming {run_dir} at iteration {iteration}, {env_steps} env steps", flush=True)
+    else:
+        with open(progress_path, "w", newline="") as f:
+            csv.DictWriter(f, PROGRESS_FIELDS).writeheader()
+    config = asdict(cfg) | {"workers": n_workers, "run_dir": run_dir, "stage": 1}
+    write_json_atomic(os.path.join(run_dir, "config.json"), config)
+
+    pool = WorkerPool(n_workers, cfg.task, springs, cfg.obs_noise)
+    t_start = time.time() - wall_offset
+    try:
+        while env_steps < cfg.max_env_steps:
+            # directions for this iteration come from (seed, iteration): resume needs no RNG state
+            it_rng = np.random.default_rng([cfg.seed, iteration])
+            deltas = it_rng.standard_normal((cfg.n_directions, theta.size))  # (N, P)
+            mean, std = norm.mean.copy(), norm.std.copy()  # frozen for this iteration
+            jobs = []
+            for k in range(cfg.n_directions):
+                for sign in (+1.0, -1.0):
+                    jobs.append((policy_params(theta + sign * cfg.delta_std * deltas[k], cfg.policy, mean, std),
+                                 episode_seed(cfg.seed, iteration, len(jobs))))
+            for e in range(cfg.eval_episodes):
+                jobs.append((policy_params(theta, cfg.policy, mean, std),
+                             episode_seed(cfg.seed + 10_000, iteration, e)))
+            results = pool.run(jobs)
+            train_res, eval_res = results[:2 * cfg.n_directions], results[2 * cfg.n_directions:]
+            r_plus = np.array([r["return"] for r in train_res[0::2]])
+            r_minus = np.array([r["return"] for r in train_res[1::2]])
+            returns = np.concatenate([r_plus, r_minus])
+            if not np.all(np.isfinite(returns)):
+                raise RuntimeError(f"non-finite returns at iteration {iteration}; the last good checkpoint is kept")
+            theta, _ = ars_update(theta, deltas, r_plus, r_minus, cfg.n_top, cfg.step_size)
+            if not np.all(np.isfinite(theta)):
+                raise RuntimeError(f"the update made the weights non-finite at iteration {iteration}; "
+                                   "the last good checkpoint is kept")
+            for r in train_res:  # merged in job order: deterministic whatever the worker count
+                norm.update(r["steps"], r["obs_sum"], r["obs_sq"])
+            env_steps += sum(r["steps"] for r in train_res)
+            iteration += 1
+            wall = time.time() - t_start
+
+            row = {"iteration": iteration, "env_steps": env_steps, "wall_time": round(wall, 2),
+                   "mean_return": float(returns.mean()), "max_return": float(returns.max())}
+            if eval_res:
+                row.update(eval_return=float(np.mean([r["return"] for r in eval_res])),
+                           max_height=float(np.mean([r["metrics"]["max_height"] for r in eval_res])),
+                           distance=float(np.mean([r["metrics"]["distance"] for r in eval_res])),
+                           success=float(np.mean([r["metrics"]["success"] for r in eval_res])))
+            with open(progress_path, "a", newline="") as f:
+                csv.DictWriter(f, PROGRESS_FIELDS).writerow(row)
+            save_checkpoint(ckpt_path, theta, norm, iteration, env_steps, wall)
+            go1_env.save_stage1(os.path.join(run_dir, "policy.npz"),
+                                policy_params(theta, cfg.policy, norm.mean, norm.std),
+                                cfg.task, cfg.robot, config)
+            eta = wall / max(env_steps, 1) * max(cfg.max_env_steps - env_steps, 0)
+            ev = (f" | eval {row['eval_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
+                  f"ok {row['success']:.0%}") if eval_res else ""
+            print(f"it {iteration:4d} | steps {env_steps:9d} | R mean {row['mean_return']:.3f} "
+                  f"max {row['max_return']:.3f}{ev} | {wall / 60:5.1f} min, ETA {eta / 60:5.1f} min", flush=True)
+    finally:
+        pool.close()
+    print(f"done: {run_dir}/policy.npz", flush=True)
+    return run_dir
+
+
+def main(argv=None):
+    try:
+        cfg = parse_args(argv)
+        train(cfg)
+    except (ValueError, RuntimeError, go1_env.PolicyFileError) as e:
+        print(f"ars.py: error: {str(e).splitlines()[0]}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("ars.py: interrupted; continue with --resume", file=sys.stderr)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,122 @@
+"""Evaluate a policy file of either stage: episode metrics, a JSON report, optionally a GIF.
+
+    python evaluate.py results/jump_in_place_springs/stage1.npz --episodes 20 --seed 1000 \
+        --json results/jump_in_place_springs/eval_stage1.json
+    python evaluate.py results/jump_in_place_springs/stage1.npz --gif jump.gif
+
+Episodes run with observation noise (as in training) and seeds seed, seed+1, ... which training
+never uses (training seeds its episodes from a hash of (seed, iteration, job)). The JSON holds
+{"task", "robot", "stage", "policy", "episodes": [metrics + "trajectory": rows (t, x, z, pitch)
+at 100 Hz], "summary": {metric: {"mean", "std"}}}. The metrics are defined once, in go1_env.py.
+"""
+import argparse
+import json
+import os
+import sys
+
+import numpy as np
+
+import go1_env
+from go1_env import Go1Env, PolicyFileError, Stage1Controller
+
+SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps", "success")
+
+
+def load_policy(path):
+    """-> (kind of stage, meta, act function factory). Stage 1 files are .npz, stage 2 .pt."""
+    if not os.path.isfile(path):
+        raise PolicyFileError(f"policy file {path} does not exist")
+    if path.endswith(".pt"):
+        import ppo  # torch only when a stage-2 file is asked for
+        return ppo.load_stage2_runner(path)
+    params, meta = go1_env.load_stage1(path)
+    springs = meta["robot"] == "springs"
+
+    def make(env):
+        ctrl = Stage1Controller(params, env.home_action, meta["task"])
+        return ctrl
+    return 1, meta, springs, make
+
+
+def run_policy_episode(env, controller, seed):
+    obs, info = env.reset(seed=seed)
+    controller.reset()
+    traj = [(0.0, info["pos"][0], info["pos"][2], info["pitch_unwrapped"])]
+    total = 0.0
+    while True:
+        info["pitch0"] = env.pitch0
+        action, landing = controller.act(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action, landing=landing)
+        total += reward
+        traj.append((env.t * go1_env.POLICY_DT, info["pos"][0], info["pos"][2], info["pitch_unwrapped"]))
+        if terminated or truncated:
+            m = dict(info["metrics"])
+            m["return"] = total
+            m["reason"] = info["reason"]
+            m["trajectory"] = [[round(v, 5) for v in row] for row in traj]
+            return m
+
+
+def summarise(episodes):
+    out = {}
+    for key in SUMMARY_METRICS + ("return",):
+        vals = np.array([float(e[key]) for e in episodes])
+        out[key] = {"mean": float(vals.mean()), "std": float(vals.std())}
+    return out
+
+
+def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False):
+    stage, meta, springs, make = load_policy(path)
+    env = Go1Env(meta["task"], springs=springs, obs_noise=obs_noise, flight_flag=(stage == 2),
+                 reward_stage=stage)
+    controller = make(env)
+    eps = [run_policy_episode(env, controller, seed + i) for i in range(episodes)]
+    env.close()
+    return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": os.path.abspath(path),
+            "seed": seed, "episodes": eps, "summary": summarise(eps)}
+
+
+def print_table(report):
+    s = report["summary"]
+    print(f"{report['task']} / {report['robot']} / stage {report['stage']}: "
+          f"{len(report['episodes'])} episodes with observation noise")
+    print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
+    for key in SUMMARY_METRICS + ("return",):
+        print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
+
+
+def write_json_atomic(path, obj):
+    d = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(d, exist_ok=True)
+        tmp = path + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump(obj, f)
+        os.replace(tmp, path)
+    except OSError as e:
+        raise PolicyFileError(f"cannot write {path}: {e.strerror}") from None
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description="Evaluate a stage-1 (.npz) or stage-2 (.pt) policy file.")
+    parser.add_argument("policy", help="policy file")
+    parser.add_argument("--episodes", type=int, default=20)
+    parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
+    parser.add_argument("--json", default="", help="write the report here")
+    parser.add_argument("--no-noise", action="store_true", help="evaluate without observation noise")
+    args = parser.parse_args(argv)
+    try:
+        if args.episodes <= 0:
+            raise ValueError(f"--episodes must be positive, got {args.episodes}")
+        report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise)
+        print_table(report)
+        if args.json:
+            write_json_atomic(args.json, report)
+            print(f"wrote {args.json}")
+    except (ValueError, PolicyFileError) as e:
+        print(f"evaluate.py: error: {e}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

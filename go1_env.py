@@ -1,0 +1,736 @@
+"""The Go1 world: PyBullet simulation, observation, action, termination, episode metrics, and
+the stage-1 controller (linear policy + 3 Hz filter + behaviour selector) that stage 2 imitates.
+
+numpy + pybullet only. One PyBullet client per Go1Env, DIRECT unless render=True.
+
+    env = Go1Env("jump_in_place", springs=True, obs_noise=True, seed=0)
+    obs, info = env.reset()
+    obs, reward, terminated, truncated, info = env.step(action)   # action in [-1, 1]^6
+
+Physics (reference sec. 2): 1 kHz, 30 solver iterations, torque PD
+tau = clip(kp (q_ref - q) - kd qdot) + tau_spring, one action held for 10 physics steps (100 Hz).
+
+Observation (Sec. III-A), 15-D, 16-D with the flight flag:
+    [h, hdot, theta, q_bar (6), qdot_bar (6), (b)]
+h: trunk-origin height [m]; hdot: its vertical velocity [m/s]; theta: pitch [rad], the angle of
+the trunk x-axis in the world x-z plane, unwrapped over the episode (positive = nose down, so a
+back-flip turns it towards -2 pi); q_bar, qdot_bar: left/right average per joint in the order
+(front hip, thigh, calf, rear hip, thigh, calf), the left hip's sign flipped; b: 1 in flight.
+
+Action (Sec. III-B), 6-D [front hip, thigh, calf, rear hip, thigh, calf] in [-1, 1], mapped
+linearly to joint targets; the left legs copy the right ones with the hip negated.
+
+Episode metrics, measured every physics step (1 kHz), returned in info["metrics"] at the end:
+    max_height     largest absolute trunk-origin z [m] (paper Table I "height")
+    distance       forward trunk x travelled from the take-off of the first flight to its
+                   touchdown [m]; for the pronk the total forward travel of the episode
+    landing_force  peak over the episode of total foot normal force / feet in contact [N] (f)
+    rotation       total unwrapped pitch change [rad] (a back-flip gives about -2 pi)
+    jumps          number of flights with all four feet off the ground for >= 50 ms
+    success        no early termination and upright (trunk z . world z > 0.85) at the end
+    apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
+
+    python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
+    python go1_env.py --bench    # env policy steps/s vs raw stepSimulation steps/s, reset time
+"""
+import argparse
+import contextlib
+import ctypes
+import functools
+import json
+import math
+import os
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+
+_libc = ctypes.CDLL(None)
+
+
+@contextlib.contextmanager
+def _quiet_c_stdout():
+    """PyBullet's C code prints a banner on import and on connect; keep the logs readable."""
+    sys.stdout.flush()
+    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    os.dup2(null, 1)
+    try:
+        yield
+    finally:
+        _libc.fflush(None)  # C stdio buffers the banner: flush it into /dev/null, not later
+        os.dup2(saved, 1)
+        os.close(saved)
+        os.close(null)
+
+
+with _quiet_c_stdout():
+    import pybullet
+import pybullet_data
+
+import rewards
+from springs import SpringParams, Springs
+
+URDF_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "go1.urdf")
+
+# --- simulation constants (reference sec. 2) ---------------------------------------------------
+PHYSICS_DT = 0.001  # [s]
+ACTION_REPEAT = 10  # physics steps per policy step -> 100 Hz policy
+POLICY_DT = PHYSICS_DT * ACTION_REPEAT  # [s]
+SOLVER_ITERATIONS = 30
+GRAVITY = 9.81  # [m/s^2]
+SETTLE_STEPS = 500  # 0.5 s at the homing pose before the episode's first step
+START_Z = 0.34  # [m] trunk height the robot is dropped from before settling
+
+LEGS = ("FR", "FL", "RR", "RL")
+JOINT_NAMES = tuple(f"{leg}_{j}_joint" for leg in LEGS for j in ("hip", "thigh", "calf"))
+FOOT_NAMES = tuple(f"{leg}_foot" for leg in LEGS)
+HOME_Q = np.tile([0.0, math.pi / 4, -math.pi / 2], 4)  # (12,) homing pose [rad]
+TORQUE_LIMIT = np.tile([23.7, 23.7, 33.55], 4)  # (12,) motor torque clip [N m]
+TORQUE_LIMIT_LIST = TORQUE_LIMIT.tolist()
+KP = {True: np.full(12, 75.0), False: np.tile([55.0, 60.0, 60.0], 4)}  # springs -> gains
+KD = {True: np.tile([0.8, 1.0, 1.0], 4), False: np.tile([0.8, 1.0, 1.0], 4)}
+KP_LANDING, KD_LANDING = 60.0, 1.5  # softer landing PD (Sec. II-C; tunable)
+
+# --- observation (Sec. III-A) ------------------------------------------------------------------
+OBS_H, OBS_HDOT, OBS_THETA = 0, 1, 2
+OBS_Q = slice(3, 9)  # q_bar (6)
+OBS_QDOT = slice(9, 15)  # qdot_bar (6)
+OBS_FLIGHT = 15  # only with flight_flag
+OBS_DIM, OBS_DIM_FLIGHT = 15, 16
+OBS_NOISE_STD = np.array([0.0032, 0.04, 0.028]
+                         + [0.0002, 0.0013, 0.0025] * 2 + [0.06] * 6)  # (15,) white noise std
+
+# --- action (Sec. III-B) -----------------------------------------------------------------------
+ACT_DIM = 6
+HIP_RANGE = (-0.2, 0.2)  # [rad]
+THIGH_RANGE = (math.pi / 4 - 0.5, math.pi / 4 + 0.5)  # [rad]
+CALF_RANGE = {True: (-2.5, -0.95), False: (-2.12, -0.95)}  # springs let the robot crouch deeper
+
+# --- termination (Sec. III-C, reference sec. 5) -------------------------------------------------
+MIN_HEIGHT = 0.10  # [m]
+MIN_UPRIGHT = 0.85  # trunk z-axis . world z
+MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
+
+
+@dataclass(frozen=True)
+class Task:
+    """Per-task settings of the world."""
+
+    time_limit: float  # [s] episode truncated here
+    tilt_termination: bool  # terminate when trunk z . world z < MIN_UPRIGHT
+    rear_thigh_high: float = THIGH_RANGE[1]  # [rad] upper bound of the rear thigh target
+
+
+TASKS = {
+    # 3 s as the authors used for single jumps at the time of the paper
+    "jump_in_place": Task(time_limit=3.0, tilt_termination=True),
+    "jump_forward": Task(time_limit=3.0, tilt_termination=True),
+    # not in the paper: 6 s, long enough for five or more jumps (the pronk issue's episode)
+    "pronk": Task(time_limit=6.0, tilt_termination=True),
+    # no tilt termination; the rear thigh may swing to pi/2 to tuck (authors' setting)
+    "backflip": Task(time_limit=3.0, tilt_termination=False, rear_thigh_high=math.pi / 2),
+}
+
+
+def check_task(task):
+    if task not in TASKS:
+        raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
+    return TASKS[task]
+
+
+def robot_name(springs):
+    return "springs" if springs else "rigid"
+
+
+def pitch_from_quaternion(qx, qy, qz, qw):
+    """Angle of the trunk x-axis in the world x-z plane, atan2(-R[2,0], R[0,0]); no fold at pi/2."""
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    return math.atan2(-r20, r00)
+
+
+def unwrap(prev_unwrapped, wrapped):
+    """Continue an unwrapped angle with a new wrapped reading (steps smaller than pi)."""
+    d = wrapped - math.remainder(prev_unwrapped, 2 * math.pi)
+    d = math.remainder(d, 2 * math.pi)
+    return prev_unwrapped + d
+
+
+def symmetric(x12):
+    """(12,) per-joint values -> (6,) left/right averages, left hip sign flipped (Sec. III-A)."""
+    x = np.asarray(x12)
+    return np.array([(x[0] - x[3]) / 2, (x[1] + x[4]) / 2, (x[2] + x[5]) / 2,
+                     (x[6] - x[9]) / 2, (x[7] + x[10]) / 2, (x[8] + x[11]) / 2])
+
+
+class _Client:
+    """One PyBullet physics server; its functions with the client id bound once.
+
+    (pybullet_utils' BulletClient rebinds the id on every call, a measurable cost at 1 kHz.)
+    """
+
+    def __init__(self, mode):
+        with _quiet_c_stdout():
+            self.id = pybullet.connect(mode)
+
+    def __getattr__(self, name):
+        attr = getattr(pybullet, name)
+        if callable(attr):
+            attr = functools.partial(attr, physicsClientId=self.id)
+            setattr(self, name, attr)
+        return attr
+
+
+class Go1Env:
+    """Unitree Go1 jumping world with a Gymnasium-style API (without gym)."""
+
+    def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False,
+                 reward_stage=1, render=False, spring_params=None):
+        self.task_name = task
+        self.task = check_task(task)
+        if reward_stage not in (1, 2):
+            raise ValueError(f"reward_stage must be 1 (sparse, ARS) or 2 (dense, PPO), got {reward_stage!r}")
+        self.springs_on = bool(springs)
+        self.robot = robot_name(self.springs_on)
+        self.obs_noise = bool(obs_noise)
+        self.flight_flag = bool(flight_flag)
+        self.reward_stage = reward_stage
+        self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
+        self.act_dim = ACT_DIM
+        self.max_steps = int(round(self.task.time_limit / POLICY_DT))
+        self.rng = np.random.default_rng(seed)
+        self.springs = Springs(spring_params or SpringParams())
+        self.kp, self.kd = KP[self.springs_on].tolist(), KD[self.springs_on].tolist()
+        self.kp_land, self.kd_land = [KP_LANDING] * 12, [KD_LANDING] * 12
+
+        lo = np.array([HIP_RANGE[0], THIGH_RANGE[0], CALF_RANGE[self.springs_on][0],
+                       HIP_RANGE[0], THIGH_RANGE[0], CALF_RANGE[self.springs_on][0]])
+        hi = np.array([HIP_RANGE[1], THIGH_RANGE[1], CALF_RANGE[self.springs_on][1],
+                       HIP_RANGE[1], self.task.rear_thigh_high, CALF_RANGE[self.springs_on][1]])
+        self.act_low, self.act_high = lo, hi  # (6,) joint targets for a = -1 and a = +1
+        self.home_action = self.joints_to_action(HOME_Q)
+
+        self.render = render
+        self.p = _Client(pybullet.GUI if render else pybullet.DIRECT)
+        self._build_world()
+
+    # --- world ---------------------------------------------------------------------------------
+    def _build_world(self):
+        p = self.p
+        p.resetSimulation()
+        p.setAdditionalSearchPath(pybullet_data.getDataPath())
+        p.setGravity(0, 0, -GRAVITY)
+        p.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSolverIterations=SOLVER_ITERATIONS,
+                                   deterministicOverlappingPairs=1)  # else restoreState leaves
+        # the contact pairs in the order the last episode made them, and episodes differ by 1e-5
+        self.plane = p.loadURDF("plane.urdf")
+        p.changeDynamics(self.plane, -1, lateralFriction=1.0)
+        self.robot_id = p.loadURDF(URDF_PATH, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
+        names = {p.getJointInfo(self.robot_id, j)[1].decode(): j for j in range(p.getNumJoints(self.robot_id))}
+        links = {p.getJointInfo(self.robot_id, j)[12].decode(): j for j in range(p.getNumJoints(self.robot_id))}
+        self.joint_ids = [names[n] for n in JOINT_NAMES]
+        self.foot_ids = [links[n] for n in FOOT_NAMES]
+        self.foot_slot = {link: i for i, link in enumerate(self.foot_ids)}
+        for link in range(-1, p.getNumJoints(self.robot_id)):
+            p.changeDynamics(self.robot_id, link, lateralFriction=1.0)
+        # disable the default velocity motors so that only our torques act
+        p.setJointMotorControlArray(self.robot_id, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)
+        # the 1 kHz calls, bound once with their arguments (vectorised joint calls, reference sec. 2)
+        cid = p.id
+        self._joint_states = functools.partial(pybullet.getJointStates, self.robot_id, self.joint_ids,
+                                               physicsClientId=cid)
+        self._set_torques = functools.partial(pybullet.setJointMotorControlArray, self.robot_id,
+                                              self.joint_ids, pybullet.TORQUE_CONTROL, physicsClientId=cid)
+        self._step_simulation = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
+        self._ground_contacts = functools.partial(pybullet.getContactPoints, self.robot_id, self.plane,
+                                                  physicsClientId=cid)
+        self._base_pose = functools.partial(pybullet.getBasePositionAndOrientation, self.robot_id,
+                                            physicsClientId=cid)
+        for j, q in zip(self.joint_ids, HOME_Q):
+            p.resetJointState(self.robot_id, j, q, 0.0)
+        q_ref = HOME_Q.tolist()
+        for _ in range(SETTLE_STEPS):
+            self._physics_step(q_ref, self.kp, self.kd)
+        self._state_id = p.saveState()
+
+    def total_mass(self):
+        p = self.p
+        return sum(p.getDynamicsInfo(self.robot_id, link)[0] for link in range(-1, p.getNumJoints(self.robot_id)))
+
+    def _physics_step(self, q_ref, kp, kd):
+        """One 1 kHz step of torque PD + springs. Returns the applied torque, a list of 12 [N m].
+
+        Plain Python lists, not numpy: for 12 joints this halves the cost of a physics step.
+        """
+        states = self._joint_states()
+        q = [s[0] for s in states]
+        qd = [s[1] for s in states]
+        tau = [kp_i * (r - qi) - kd_i * qdi for kp_i, kd_i, r, qi, qdi in zip(kp, kd, q_ref, q, qd)]
+        tau = [t if -lim <= t <= lim else (lim if t > 0.0 else -lim)  # clipped motor torque
+               for t, lim in zip(tau, TORQUE_LIMIT_LIST)]
+        if self.springs_on:
+            tau = [t + ts for t, ts in zip(tau, self.springs.torque(q, qd))]  # springs add unclipped
+        self._set_torques(forces=tau)
+        self._step_simulation()
+        self._q, self._qd = q, qd
+        return tau
+
+    # --- action mapping ------------------------------------------------------------------------
+    def action_to_joints(self, action):
+        """(6,) action in [-1, 1] -> (12,) joint targets, left legs mirrored (hip negated)."""
+        t = self.act_low + (np.asarray(action) + 1.0) * 0.5 * (self.act_high - self.act_low)
+        front, rear = t[:3], t[3:]
+        return np.array([front[0], front[1], front[2], -front[0], front[1], front[2],
+                         rear[0], rear[1], rear[2], -rear[0], rear[1], rear[2]])
+
+    def joints_to_action(self, q12):
+        """Inverse of action_to_joints for the right legs."""
+        t = np.asarray(q12)[[0, 1, 2, 6, 7, 8]]
+        return 2.0 * (t - self.act_low) / (self.act_high - self.act_low) - 1.0
+
+    # --- episode -------------------------------------------------------------------------------
+    def reset(self, seed=None):
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+        self.p.restoreState(self._state_id)
+        self.t = 0
+        pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
+        self.x0, self.y0, self.z0 = pos
+        self.x, self.y, self.z = pos
+        self.orn = orn
+        self.pitch = pitch_from_quaternion(*orn)
+        self.pitch_unwrapped = self.pitch
+        self.pitch0 = self.pitch
+        states = self.p.getJointStates(self.robot_id, self.joint_ids)
+        self._q = np.array([s[0] for s in states])
+        self._qd = np.array([s[1] for s in states])
+        self._prev_tau6 = None
+        # episode trackers (1 kHz)
+        self.m_max_z = pos[2]
+        self.m_max_drift = 0.0
+        self.m_max_forward = 0.0
+        self.m_max_abs_pitch = abs(self.pitch)
+        self.m_landing_force = 0.0
+        self.in_flight = False
+        self.flight_start_t = 0.0
+        self.flight_start_x = 0.0
+        self.flight_apex = 0.0
+        self.first_distance = 0.0
+        self.apex_heights, self.jump_distances = [], []
+        self.bad_contact = None
+        self._step_force = 0.0
+        self._contacts()
+        return self._observation(), self._info()
+
+    def _contacts(self):
+        """Foot normal forces (4,) and the first non-foot ground contact, if any."""
+        forces = [0.0, 0.0, 0.0, 0.0]
+        for c in self._ground_contacts():
+            slot = self.foot_slot.get(c[3])
+            if slot is None:
+                if self.bad_contact is None:
+                    self.bad_contact = f"link {c[3]} touched the ground"
+            else:
+                forces[slot] += c[9]
+        self.foot_forces = forces
+        self.n_contact = (forces[0] > 0.0) + (forces[1] > 0.0) + (forces[2] > 0.0) + (forces[3] > 0.0)
+        return forces
+
+    def _track(self, t_phys):
+        """Episode metrics at 1 kHz."""
+        pos, orn = self._base_pose()
+        x, y, z = pos
+        self.pitch = pitch_from_quaternion(*orn)
+        self.pitch_unwrapped = unwrap(self.pitch_unwrapped, self.pitch)
+        self.orn = orn
+        if z > self.m_max_z:
+            self.m_max_z = z
+        dx = x - self.x0
+        if dx > self.m_max_forward:
+            self.m_max_forward = dx
+        if abs(dx) > self.m_max_drift:
+            self.m_max_drift = abs(dx)
+        dpitch = abs(self.pitch_unwrapped - self.pitch0)
+        if dpitch > self.m_max_abs_pitch:
+            self.m_max_abs_pitch = dpitch
+        forces = self._contacts()
+        if self.n_contact:
+            f = sum(forces) / self.n_contact
+            self._step_force = max(self._step_force, f)
+            if f > self.m_landing_force:
+                self.m_landing_force = f
+        if not self.in_flight and self.n_contact == 0:
+            self.in_flight, self.flight_start_t, self.flight_start_x, self.flight_apex = True, t_phys, x, z
+        elif self.in_flight:
+            self.flight_apex = max(self.flight_apex, z)
+            if self.n_contact > 0:
+                self.in_flight = False
+                if t_phys - self.flight_start_t >= MIN_FLIGHT_TIME - 1e-9:
+                    if not self.jump_distances:
+                        self.first_distance = x - self.flight_start_x
+                    self.apex_heights.append(self.flight_apex)
+                    self.jump_distances.append(x - self.flight_start_x)
+        self.x, self.y, self.z = x, y, z
+
+    def step(self, action, landing=False):
+        """Advance one policy step (10 physics steps).
+
+        landing=True is the behaviour selector's hook (Sec. II-C): the action is ignored and the
+        homing pose is held with the softer landing gains for this step.
+        """
+        a = np.asarray(action, dtype=float)
+        if a.shape != (ACT_DIM,):
+            raise ValueError(f"action must have shape ({ACT_DIM},), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite, got {a.tolist()}")
+        if landing:
+            q_ref, kp, kd = HOME_Q.tolist(), self.kp_land, self.kd_land
+        else:
+            q_ref, kp, kd = self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist(), self.kp, self.kd
+        self._step_force = 0.0
+        t0 = self.t * POLICY_DT
+        for i in range(ACTION_REPEAT):
+            tau = self._physics_step(q_ref, kp, kd)
+            self._track(t0 + (i + 1) * PHYSICS_DT)
+        self.t += 1
+        self._tau = tau
+
+        terminated, reason = self._termination()
+        truncated = not terminated and self.t >= self.max_steps
+        obs = self._observation()
+        if not np.all(np.isfinite(obs)):
+            terminated, truncated, reason = True, False, "non-finite state"
+            obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        done = terminated or truncated
+        reward, terms = self._reward(done, terminated)
+        info = self._info()
+        info["terms"] = terms
+        if terminated:
+            info["reason"] = reason
+        elif truncated:
+            info["reason"] = "time limit"
+        if done:
+            info["metrics"] = self.episode_metrics(terminated)
+        self.terminated = terminated
+        return obs, reward, terminated, truncated, info
+
+    def _termination(self):
+        if self.bad_contact is not None:
+            return True, self.bad_contact
+        if self.p.getContactPoints(self.robot_id, self.robot_id):
+            return True, "self-collision"
+        if self.z < MIN_HEIGHT:
+            return True, f"trunk below {MIN_HEIGHT} m"
+        if self.task.tilt_termination and self.upright() < MIN_UPRIGHT:
+            return True, f"trunk tilted (z . world z < {MIN_UPRIGHT})"
+        if not all(math.isfinite(v) for v in (self.x, self.z, self.pitch)):
+            return True, "non-finite state"
+        return False, ""
+
+    def upright(self):
+        qx, qy, _, _ = self.orn
+        return 1.0 - 2.0 * (qx * qx + qy * qy)  # R[2,2]: trunk z-axis . world z
+
+    def _observation(self):
+        vel = self.p.getBaseVelocity(self.robot_id)[0]
+        obs = np.empty(self.obs_dim)
+        obs[OBS_H] = self.z
+        obs[OBS_HDOT] = vel[2]
+        obs[OBS_THETA] = self.pitch_unwrapped
+        obs[OBS_Q] = symmetric(self._q)
+        obs[OBS_QDOT] = symmetric(self._qd)
+        if self.obs_noise:
+            obs[:OBS_DIM] += self.rng.normal(0.0, OBS_NOISE_STD)
+        if self.flight_flag:
+            obs[OBS_FLIGHT] = float(self.n_contact == 0)
+        self._vz = vel[2]
+        return obs
+
+    def _info(self):
+        pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
+        lin = self.p.getBaseVelocity(self.robot_id)[0]
+        return {"pos": pos, "vel": lin, "pitch": self.pitch, "pitch_unwrapped": self.pitch_unwrapped,
+                "contact_force": float(sum(self.foot_forces)), "foot_forces": list(self.foot_forces),
+                "feet_in_contact": int(self.n_contact), "flight": self.n_contact == 0, "t": self.t}
+
+    def _reward(self, done, early):
+        if self.reward_stage == 1:
+            if not done:
+                return 0.0, {}
+            return rewards.stage1_reward(self.task_name, self.m_max_z - self.z0, self.m_max_abs_pitch,
+                                         self.m_max_drift, self.m_max_forward, early)
+        if self.task_name not in rewards.STAGE2:
+            return 0.0, {}
+        tau6 = symmetric(self._tau)
+        delta = np.zeros(6) if self._prev_tau6 is None else tau6 - self._prev_tau6
+        self._prev_tau6 = tau6
+        return rewards.stage2_reward(
+            self.task_name, self.z, self._step_force, abs(self.x - self.x0), self.x - self.x0, delta,
+            self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, self.m_max_forward)
+
+    def episode_metrics(self, terminated=None):
+        """The episode's metrics so far (see the module docstring)."""
+        if terminated is None:
+            terminated = getattr(self, "terminated", False)
+        distance = (self.x - self.x0) if self.task_name == "pronk" else self.first_distance
+        return {"max_height": float(self.m_max_z), "distance": float(distance),
+                "landing_force": float(self.m_landing_force),
+                "rotation": float(self.pitch_unwrapped - self.pitch0),
+                "jumps": len(self.apex_heights),
+                "success": bool(not terminated and self.upright() > MIN_UPRIGHT),
+                "apex_heights": [float(h) for h in self.apex_heights],
+                "jump_distances": [float(d) for d in self.jump_distances],
+                "steps": int(self.t)}
+
+    def close(self):
+        try:
+            self.p.disconnect()
+        except pybullet.error:
+            pass
+
+
+# --- stage-1 controller (Sec. II-C): filter, behaviour selector, policy file -------------------
+BUTTER_B = np.array([0.0078202, 0.0156404, 0.0078202])  # 2nd-order Butterworth, 3 Hz at 100 Hz
+BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
+FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
+BACKFLIP_TUCK = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])  # thighs up, calves folded
+BACKFLIP_TUCK_UNTIL = 5 * math.pi / 8  # [rad] backward rotation that ends the tuck
+
+
+class LowPassFilter:
+    """Second-order IIR low-pass per action dimension, direct form I."""
+
+    def __init__(self, initial, b=BUTTER_B, a=BUTTER_A):
+        self.b, self.a = np.asarray(b), np.asarray(a)
+        self.reset(initial)
+
+    def reset(self, initial):
+        x0 = np.array(initial, dtype=float)
+        self.x = [x0.copy(), x0.copy()]  # x[k-1], x[k-2]
+        self.y = [x0.copy(), x0.copy()]  # y[k-1], y[k-2]
+
+    def __call__(self, x):
+        b, a = self.b, self.a
+        y = (b[0] * x + b[1] * self.x[0] + b[2] * self.x[1] - a[1] * self.y[0] - a[2] * self.y[1]) / a[0]
+        self.x = [np.array(x, dtype=float), self.x[0]]
+        self.y = [y, self.y[0]]
+        return y
+
+
+POLICY_KINDS = ("linear", "mlp")
+
+
+def stage1_action(params, obs):
+    """Raw stage-1 policy output for a 15-D observation: a = W s_n + b (Eq. ars_line_policy),
+    or W2 tanh(W1 s_n + b1) + b2 for the MLP; s_n = (s - mean) / std. Clipped to [-1, 1]."""
+    s = (np.asarray(obs)[:OBS_DIM] - params["obs_mean"]) / params["obs_std"]
+    if params["kind"] == "linear":
+        a = params["W"] @ s + params["b"]
+    else:
+        a = params["W2"] @ np.tanh(params["W1"] @ s + params["b1"]) + params["b2"]
+    return np.clip(a, -1.0, 1.0)
+
+
+class Stage1Controller:
+    """The whole stage-1 controller: policy -> 3 Hz filter during take-off, then the behaviour
+    selector's flight and landing phases (Sec. II-C, reference sec. 4).
+
+    Phases:
+      takeoff  filtered policy output, normal gains
+      flight   entered when no foot touches and hdot > FLIGHT_MIN_HDOT. Jumps: homing pose.
+               Pronk: the last take-off action is held until the apex (hdot <= 0), then the
+               homing pose. Back-flip: the tuck until the backward rotation reaches 5 pi / 8.
+      landing  entered when hdot < 0 and a foot touches. Jumps: homing pose with the softer
+               landing gains to the end. Pronk: hands back to take-off at once (the authors'
+               pronk), the filter restarted at the homing action. Back-flip: homing pose with
+               normal gains to the end.
+    act(obs, info) -> (action, landing) where landing is env.step's soft-gain flag.
+    """
+
+    def __init__(self, params, home_action, task):
+        check_task(task)
+        self.params, self.home, self.task = params, np.asarray(home_action, dtype=float), task
+        self.filter = LowPassFilter(self.home)
+        self.reset()
+
+    def reset(self):
+        self.phase = "takeoff"
+        self.filter.reset(self.home)
+        self.last_takeoff = self.home.copy()
+        self.past_apex = False
+        self.tuck_done = False
+
+    def act(self, obs, info):
+        hdot = float(info["vel"][2])
+        airborne = info["feet_in_contact"] == 0
+        if self.phase == "takeoff" and airborne and hdot > FLIGHT_MIN_HDOT:
+            self.phase, self.past_apex = "flight", False
+        elif self.phase == "flight" and hdot < 0.0 and not airborne:
+            if self.task == "pronk":
+                self.phase = "takeoff"
+                self.filter.reset(self.home)
+            else:
+                self.phase = "landing"
+        if self.phase == "takeoff":
+            a = self.filter(stage1_action(self.params, obs))
+            self.last_takeoff = a
+            return a, False
+        if self.phase == "flight":
+            if self.task == "pronk":
+                self.past_apex = self.past_apex or hdot <= 0.0
+                return (self.home if self.past_apex else self.last_takeoff), False
+            if self.task == "backflip":
+                backward = -(info["pitch_unwrapped"] - info.get("pitch0", 0.0))
+                self.tuck_done = self.tuck_done or backward >= BACKFLIP_TUCK_UNTIL
+                return (self.home if self.tuck_done else BACKFLIP_TUCK), False
+            return self.home, False
+        # landing
+        return self.home, self.task != "backflip"
+
+
+class PolicyFileError(ValueError):
+    """A policy file that is missing, unreadable or made for something else."""
+
+
+def save_stage1(path, params, task, robot, config):
+    """Write a stage-1 policy file atomically: named arrays + metadata, no pickles."""
+    arrays = {k: np.asarray(v) for k, v in params.items() if k != "kind"}
+    meta = {"format": "go1-stage1", "kind": params["kind"], "task": task, "robot": robot,
+            "stage": 1, "obs_dim": OBS_DIM, "act_dim": ACT_DIM, "config": config}
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
+    os.replace(tmp, path)
+
+
+def load_stage1(path, task=None, robot=None):
+    """Read a stage-1 policy file; checks its kind, task, robot and shapes. -> (params, meta)."""
+    if not os.path.isfile(path):
+        raise PolicyFileError(f"policy file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in f.files}
+        meta = json.loads(str(data.pop("meta")))
+    except Exception as e:  # zip, npy or json damage all mean the same to the user
+        raise PolicyFileError(f"{path} is not a readable stage-1 policy file ({type(e).__name__})") from None
+    if meta.get("format") != "go1-stage1" or meta.get("kind") not in POLICY_KINDS:
+        raise PolicyFileError(f"{path} is not a stage-1 policy file")
+    if task is not None and meta["task"] != task:
+        raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task}")
+    if robot is not None and meta["robot"] != robot:
+        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot}")
+    params = {k: v.astype(float) for k, v in data.items()}
+    params["kind"] = meta["kind"]
+    if params["obs_mean"].shape != (OBS_DIM,) or params["obs_std"].shape != (OBS_DIM,):
+        raise PolicyFileError(f"{path} has a normaliser for {params['obs_mean'].shape} observations, "
+                              f"this world gives ({OBS_DIM},)")
+    return params, meta
+
+
+def run_episode(env, controller, seed=None, record=False):
+    """One episode of a stage-1 controller. -> (return, metrics, trajectory rows (t, x, z, pitch))."""
+    obs, info = env.reset(seed=seed)
+    controller.reset()
+    info["pitch0"] = env.pitch0
+    total, traj = 0.0, []
+    while True:
+        action, landing = controller.act(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action, landing=landing)
+        info["pitch0"] = env.pitch0
+        total += reward
+        if record:
+            traj.append((env.t * POLICY_DT, info["pos"][0], info["pos"][2], info["pitch_unwrapped"]))
+        if terminated or truncated:
+            return total, info["metrics"], traj
+
+
+# --- command line --------------------------------------------------------------------------------
+def open_loop_jump(springs):
+    """Crouch 0.5 s, extend 0.25 s, land with the soft gains (reference sec. 9)."""
+    env = Go1Env("jump_in_place", springs=springs, obs_noise=False)
+    env.reset()
+    crouch = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])
+    extend = np.array([0.0, -1.0, 1.0, 0.0, -1.0, 1.0])
+    info = None
+    for k in range(env.max_steps):
+        if k < 50:
+            out = env.step(crouch)
+        elif k < 75:
+            out = env.step(extend)
+        else:
+            out = env.step(env.home_action, landing=True)
+        info = out[4]
+        if out[2] or out[3]:
+            break
+    env.close()
+    return info["metrics"], info.get("reason")
+
+
+def bench(steps=2000, repeats=3):
+    """Best of `repeats`: Go1Env.step with the homing action plus seeded noise; the lean control
+    loop (the same PD + springs and stepSimulation, nothing else); bare stepSimulation of the same
+    robot from the same settled state (zero torques, restored every 100 steps so that it stays
+    standing); and the reset time."""
+    env = Go1Env("jump_in_place", springs=True, obs_noise=True)
+    p = env.p
+    env_t, raw_t, lean_t, reset_t = [], [], [], []
+    for r in range(repeats):
+        rng = np.random.default_rng(r)
+        env.reset()
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            out = env.step(env.home_action + 0.1 * rng.standard_normal(ACT_DIM))
+            if out[2] or out[3]:
+                env.reset()
+        env_t.append(time.perf_counter() - t0)
+        t0 = time.perf_counter()
+        for _ in range(100):
+            env.reset()
+        reset_t.append((time.perf_counter() - t0) / 100)
+        elapsed = 0.0
+        for _ in range(steps * ACTION_REPEAT // 100):
+            p.restoreState(env._state_id)
+            p.setJointMotorControlArray(env.robot_id, env.joint_ids, pybullet.TORQUE_CONTROL, forces=[0.0] * 12)
+            t0 = time.perf_counter()
+            for _ in range(100):
+                env._step_simulation()
+            elapsed += time.perf_counter() - t0
+        raw_t.append(elapsed)
+        # the lean control loop: the same PD + springs at 1 kHz, no observation, metrics or checks
+        p.restoreState(env._state_id)
+        q_ref = env.action_to_joints(env.home_action).tolist()
+        t0 = time.perf_counter()
+        for _ in range(steps * ACTION_REPEAT):
+            env._physics_step(q_ref, env.kp, env.kd)
+        lean_t.append(time.perf_counter() - t0)
+    env.close()
+    env_rate = steps / min(env_t)
+    raw = steps * ACTION_REPEAT / min(raw_t)
+    lean = steps * ACTION_REPEAT / min(lean_t)
+    reset_ms = 1e3 * min(reset_t)
+    print(f"env:   {env_rate:8.0f} policy steps/s ({env_rate * ACTION_REPEAT:.0f} physics steps/s)")
+    print(f"lean:  {lean:8.0f} physics steps/s of the bare PD + springs loop = {lean / ACTION_REPEAT:.0f} policy steps/s")
+    print(f"raw:   {raw:8.0f} stepSimulation steps/s alone = {raw / ACTION_REPEAT:.0f} policy-step equivalents/s")
+    print(f"ratio env / lean loop: {env_rate * ACTION_REPEAT / lean:.2f}   env / raw stepSimulation: "
+          f"{env_rate * ACTION_REPEAT / raw:.2f}")
+    print(f"reset: {reset_ms:.2f} ms")
+    return {"env": env_rate, "lean": lean, "raw": raw, "reset_ms": reset_ms}
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--bench", action="store_true", help="measure env and raw physics speed")
+    args = parser.parse_args()
+    if args.bench:
+        bench()
+        return
+    for springs in (False, True):
+        m, reason = open_loop_jump(springs)
+        print(f"{robot_name(springs):8s} open-loop jump: max_height {m['max_height']:.3f} m, "
+              f"distance {m['distance']:+.3f} m, landing_force {m['landing_force']:.0f} N, "
+              f"jumps {m['jumps']}, success {m['success']} ({reason})")
+
+
+if __name__ == "__main__":
+    main()

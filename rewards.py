@@ -1,0 +1,183 @@
+"""Reward terms of the paper (Sec. III-D, Tables IV and V), pure numpy, one function per term.
+
+Every reward is a total plus a dict of its named terms, so each term can be logged and tested
+without PyBullet. The weights live in two tables, STAGE1 (Table IV) and STAGE2 (Table V); the
+rest of the project reads constants only from there.
+
+Kernel (Eq. exper_kernel):  g(x) = a exp(-b |x|).
+Normalisation (Eq. normalization_xx):  h_n = clip(h_bar / h_max, 0, 1), d_n likewise.
+
+Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. fig:reward_function).
+Stage 2 is dense: r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. 2r).
+"""
+import math
+
+import numpy as np
+
+# --- Table IV: stage-1 (ARS) constants -------------------------------------------------------
+STAGE1 = {
+    "jump_in_place": dict(
+        h_max=0.9,  # h_f [m] cap on the trunk's rise over its start height
+        a_theta=0.3, b_theta=0.0225,  # pitch kernel a exp(-theta^2 / b) (authors' code; b = 0.15^2)
+        a_d=0.05, b_d=0.05,  # drift kernel a exp(-d^2 / b) on the largest |x| reached [m]
+        c_h=0.7, b=0.1, q=0.08, m=0.064,
+    ),
+    "jump_forward": dict(
+        h_max=0.3,  # h_f [m]
+        a_theta=0.25, b_theta=0.0225,
+        d_max=1.3,  # d_f [m]
+        c_d=0.5,
+        c_h=0.25,  # Table IV prints 25, a typo: the authors' code has 0.25 (25 swamps the rest)
+        b=0.1, q=0.08, m=0.096,
+    ),
+}
+
+# --- Table V: stage-2 (PPO) constants --------------------------------------------------------
+STAGE2 = {
+    "jump_in_place": dict(
+        a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on absolute trunk height [m]
+        a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
+        a_d=6.5e-4, b_d=40.0,  # r_d = g_d(d), d = horizontal drift [m]
+        a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
+        a_theta=4.2e-3, b_theta=26.0,  # r_theta = g_theta(theta) [rad]
+        m=0.25,  # end penalty -m h_bar on early termination
+    ),
+    "jump_forward": dict(
+        a_h=6.5e-3, h_min=0.29, h_max=1.1,
+        a_c=1.2e-4, f_min=800.0,
+        k_d=1.52e-2, d_max=1.3,  # r_d = k_d d, d = forward travel clipped to [0, d_max] [m]
+        a_s=3e-3, b_s=0.1,
+        a_theta=4.2e-3, b_theta=26.0,
+        b=0.025,  # end bonus b (h_bar + d_bar) without early termination
+    ),
+}
+
+
+# --- shared helpers ---------------------------------------------------------------------------
+def kernel(x, a, b):
+    """g(x) = a exp(-b |x|), Eq. (exper_kernel)."""
+    return a * math.exp(-b * abs(x))
+
+
+def gauss_kernel(x, a, b):
+    """a exp(-x^2 / b): the form the authors' code used for stage 1's pitch and drift."""
+    return a * math.exp(-x * x / b)
+
+
+def normalise(x, x_max):
+    """clip(x / x_max, 0, 1), Eq. (normalization_xx)."""
+    return min(max(x / x_max, 0.0), 1.0)
+
+
+# --- stage 1: sparse end-of-episode rewards ---------------------------------------------------
+def r_end_jip(h_n, theta_bar, d_bar, c):
+    """[g_theta(theta_bar) + g_d(d) + c_h] h_n (Eq. r_prize-jip)."""
+    return (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"])
+            + gauss_kernel(d_bar, c["a_d"], c["b_d"]) + c["c_h"]) * h_n
+
+
+def r_bonus_jip(h_n, early, c):
+    """+b h_n without early termination, -(q + m h_n) otherwise (Eq. r_prize-jip)."""
+    return -(c["q"] + c["m"] * h_n) if early else c["b"] * h_n
+
+
+def r_end_jf(h_n, theta_bar, d_n, c):
+    """[g_theta(theta_bar) + c_d d_n + c_h] h_n (Eq. r_end-jf)."""
+    return (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + c["c_d"] * d_n + c["c_h"]) * h_n
+
+
+def r_bonus_jf(h_n, d_n, early, c):
+    """+b (h_n + d_n) without early termination, -(q + m (h_n + d_n)) otherwise."""
+    return -(c["q"] + c["m"] * (h_n + d_n)) if early else c["b"] * (h_n + d_n)
+
+
+def stage1_reward(task, rise, theta_bar, drift, forward, early):
+    """Sparse stage-1 reward at the episode's end: (total, terms).
+
+    rise      largest rise of the trunk over its start height [m] (h_bar)
+    theta_bar largest |pitch| over the episode [rad]
+    drift     largest horizontal distance from the start [m] (jump in place's d)
+    forward   largest forward travel of the trunk [m] (jump forward's d_bar)
+    early     True if the episode ended by early termination
+    """
+    c = STAGE1[task]
+    h_n = normalise(rise, c["h_max"])
+    if task == "jump_in_place":
+        # not in the paper: the drift enters the kernel in metres, as the authors' code did,
+        # because Table IV gives no d_max for jumping in place.
+        terms = {"r_end": r_end_jip(h_n, theta_bar, drift, c), "r_bonus": r_bonus_jip(h_n, early, c)}
+    elif task == "jump_forward":
+        d_n = normalise(forward, c["d_max"])
+        terms = {"r_end": r_end_jf(h_n, theta_bar, d_n, c), "r_bonus": r_bonus_jf(h_n, d_n, early, c)}
+    else:
+        raise ValueError(f"no stage-1 reward for task {task!r}; known: {sorted(STAGE1)}")
+    return sum(terms.values()), terms
+
+
+# --- stage 2: dense per-step rewards (Eq. 2r) -------------------------------------------------
+def r_h(h, c):
+    """a_h h if h_min <= h <= h_max, else 0."""
+    return c["a_h"] * h if c["h_min"] <= h <= c["h_max"] else 0.0
+
+
+def r_c(f, c):
+    """-a_c f if f >= f_min, else 0 (the whole average force once past the threshold)."""
+    return -c["a_c"] * f if f >= c["f_min"] else 0.0
+
+
+def r_d_jip(d, c):
+    """g_d(d): stay where you started."""
+    return kernel(d, c["a_d"], c["b_d"])
+
+
+def r_d_jf(d, c):
+    """k_d d, d clipped to [0, d_max]: go forward."""
+    return c["k_d"] * min(max(d, 0.0), c["d_max"])
+
+
+def r_s(delta_tau, c):
+    """g_s(|delta tau|): smooth torques; delta_tau (6,) torque change between policy steps [N m]."""
+    return kernel(float(np.linalg.norm(delta_tau)), c["a_s"], c["b_s"])
+
+
+def r_theta(theta, c):
+    """g_theta(theta): keep the trunk level."""
+    return kernel(theta, c["a_theta"], c["b_theta"])
+
+
+def r_bonus2_jip(h_bar, early, c):
+    """0 without early termination, -m h_bar otherwise."""
+    return -c["m"] * h_bar if early else 0.0
+
+
+def r_bonus2_jf(h_bar, d_bar, early, c):
+    """b (h_bar + d_bar) without early termination, 0 otherwise."""
+    return 0.0 if early else c["b"] * (h_bar + d_bar)
+
+
+def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar):
+    """Dense stage-2 reward of one policy step: (total, terms), Eq. (2r).
+
+    h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal
+    distance from the start; forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
+    done: this is the last step; early: it ended by early termination; h_bar, d_bar: the episode's
+    largest height [m] and forward travel [m] so far.
+    """
+    if task not in STAGE2:
+        raise ValueError(f"no stage-2 reward for task {task!r}; known: {sorted(STAGE2)}")
+    c = STAGE2[task]
+    terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c), "r_theta": r_theta(theta, c)}
+    if task == "jump_in_place":
+        terms["r_d"] = r_d_jip(drift, c)
+        terms["r_bonus"] = r_bonus2_jip(h_bar, early, c) if done else 0.0
+    else:
+        terms["r_d"] = r_d_jf(forward, c)
+        terms["r_bonus"] = r_bonus2_jf(h_bar, d_bar, early, c) if done else 0.0
+    return sum(terms.values()), terms
+
+
+# --- warm start (Sec. II-B-2) -----------------------------------------------------------------
+def r_imitation(a, a_ars, w_a, w_b):
+    """r_ini = w_a exp(-w_b ||a - a_ars||^2): follow the stage-1 controller's action."""
+    err = np.asarray(a, dtype=float) - np.asarray(a_ars, dtype=float)
+    return w_a * math.exp(-w_b * float(err @ err))

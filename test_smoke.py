@@ -1,0 +1,321 @@
+"""Tests: the world, the reward terms, and the hand-written pieces of both stages.
+
+    python -m pytest -q test_smoke.py       # a few minutes on two cores
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+import go1_env
+import rewards
+from go1_env import HOME_Q, JOINT_NAMES, OBS_DIM, Go1Env
+from springs import SpringParams, Springs
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+PY = sys.executable
+
+
+def run_script(*args, timeout=240):
+    return subprocess.run([PY, *args], cwd=HERE, capture_output=True, text=True, timeout=timeout)
+
+
+# --- robot model ----------------------------------------------------------------------------------
+def test_urdf_joints_and_mass():
+    env = Go1Env("jump_in_place", obs_noise=False)
+    p = env.p
+    revolute = [p.getJointInfo(env.robot_id, j)[1].decode() for j in range(p.getNumJoints(env.robot_id))
+                if p.getJointInfo(env.robot_id, j)[2] == 0]  # JOINT_REVOLUTE
+    assert revolute == list(JOINT_NAMES)
+    assert [n[:2] for n in revolute[::3]] == ["FR", "FL", "RR", "RL"]
+    assert env.total_mass() == pytest.approx(12.013, abs=2e-3)
+    env.close()
+
+
+def test_urdf_has_no_meshes():
+    tree = ET.parse(go1_env.URDF_PATH)
+    assert not tree.findall(".//mesh")
+    assert len(tree.findall(".//joint[@type='revolute']")) == 12
+
+
+# --- standing -------------------------------------------------------------------------------------
+@pytest.mark.parametrize("springs", [True, False])
+def test_reset_height_and_homing_holds(springs):
+    env = Go1Env("jump_in_place", springs=springs, obs_noise=False)
+    obs, info = env.reset()
+    assert 0.30 <= info["pos"][2] <= 0.34
+    for _ in range(200):  # 2 s
+        obs, r, terminated, truncated, info = env.step(env.home_action)
+        assert not terminated, info.get("reason")
+        assert abs(info["pitch"]) < 0.05
+    assert 0.30 <= info["pos"][2] <= 0.34
+    env.close()
+
+
+# --- springs --------------------------------------------------------------------------------------
+def test_spring_torques_by_hand():
+    s = Springs()
+    q0_t, q0_c = math.pi / 4, -math.pi / 2 + 0.3
+    # thigh compressed (q > q0): -20 (q - q0) - 0.3 qdot
+    q = np.tile([0.0, q0_t + 0.2, q0_c], 4)
+    qd = np.tile([0.0, 1.0, 0.0], 4)
+    tau = np.asarray(s.torque(q, qd))
+    assert tau[1] == pytest.approx(-20 * 0.2 - 0.3 * 1.0)
+    # thigh extended (q < q0): no spring
+    q[1] = q0_t - 0.2
+    assert np.asarray(s.torque(q, qd))[1] == 0.0
+    # calf compressed (q < q0): -30 (q - q0) - 0.3 qdot
+    q = np.tile([0.0, q0_t, q0_c - 0.4], 4)
+    qd = np.tile([0.0, 0.0, -2.0], 4)
+    tau = np.asarray(s.torque(q, qd))
+    assert tau[2] == pytest.approx(30 * 0.4 + 0.3 * 2.0)
+    q[2] = q0_c + 0.1  # calf extended past rest: no spring
+    assert np.asarray(s.torque(q, qd))[2] == 0.0
+    # homing preload: calf +9 N m, thigh at rest 0, hip off
+    tau = np.asarray(s.torque(HOME_Q, np.zeros(12)))
+    assert tau[2::3] == pytest.approx([9.0] * 4)
+    assert tau[1::3] == pytest.approx([0.0] * 4)
+    assert tau[0::3] == pytest.approx([0.0] * 4)
+
+
+def test_spring_scaling_and_hip_option():
+    s = Springs(SpringParams(k_hip=20.0).scaled(k_scale=1.3, c_scale=0.7))
+    q = np.tile([0.1, math.pi / 4, -math.pi / 2], 4)
+    tau = np.asarray(s.torque(q, np.zeros(12)))
+    assert tau[0] == pytest.approx(-20 * 1.3 * 0.1)
+    assert tau[2] == pytest.approx(30 * 1.3 * 0.3)
+
+
+# --- action and observation ---------------------------------------------------------------------
+@pytest.mark.parametrize("springs", [True, False])
+def test_action_mapping(springs):
+    env = Go1Env("jump_in_place", springs=springs, obs_noise=False)
+    lo = env.action_to_joints(-np.ones(6))
+    hi = env.action_to_joints(np.ones(6))
+    calf_lo = -2.5 if springs else -2.12
+    assert lo[:3] == pytest.approx([-0.2, math.pi / 4 - 0.5, calf_lo])
+    assert hi[:3] == pytest.approx([0.2, math.pi / 4 + 0.5, -0.95])
+    assert env.action_to_joints(env.home_action) == pytest.approx(HOME_Q)
+    assert env.home_action == pytest.approx([0, 0, 0.199, 0, 0, 0.199] if springs else
+                                            [0, 0, -0.061, 0, 0, -0.061], abs=1e-3)
+    q = env.action_to_joints(np.array([0.5, -0.3, 0.2, -0.7, 0.4, -0.1]))
+    assert q[3] == pytest.approx(-q[0]) and q[9] == pytest.approx(-q[6])  # left hip mirrored
+    assert q[4:6] == pytest.approx(q[1:3]) and q[10:12] == pytest.approx(q[7:9])
+    env.close()
+
+
+def test_backflip_rear_thigh_bound():
+    env = Go1Env("backflip", obs_noise=False)
+    assert env.action_to_joints(np.ones(6))[7] == pytest.approx(math.pi / 2)
+    assert env.action_to_joints(np.ones(6))[1] == pytest.approx(math.pi / 4 + 0.5)
+    env.close()
+
+
+def test_observation_layout_and_averaging():
+    q12 = np.array([0.1, 0.8, -1.5, -0.1, 0.6, -1.7, 0.2, 0.9, -1.4, -0.2, 0.7, -1.6])
+    assert go1_env.symmetric(q12) == pytest.approx([0.1, 0.7, -1.6, 0.2, 0.8, -1.5])
+    for flag, dim in ((False, 15), (True, 16)):
+        env = Go1Env("jump_in_place", obs_noise=False, flight_flag=flag)
+        obs, info = env.reset()
+        assert env.obs_dim == dim and obs.shape == (dim,)
+        assert obs[go1_env.OBS_H] == pytest.approx(info["pos"][2])
+        assert obs[go1_env.OBS_Q] == pytest.approx(go1_env.symmetric(HOME_Q), abs=0.08)
+        if flag:
+            assert obs[go1_env.OBS_FLIGHT] == 0.0
+        env.close()
+
+
+def test_observation_noise_is_seeded():
+    def trace(seed):
+        env = Go1Env("jump_in_place", seed=seed)
+        rows = [env.reset()[0]]
+        for k in range(20):
+            rows.append(env.step(np.sin(0.1 * k) * np.ones(6))[0])
+        env.close()
+        return np.array(rows)
+    a, b, c = trace(3), trace(3), trace(4)
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+
+
+def test_reset_is_deterministic():
+    env = Go1Env("jump_in_place", obs_noise=False)
+    runs = []
+    for _ in range(2):
+        env.reset()
+        runs.append([env.step(np.full(6, 0.5))[0] for _ in range(30)])
+    assert np.array_equal(np.array(runs[0]), np.array(runs[1]))
+    env.close()
+
+
+# --- termination ----------------------------------------------------------------------------------
+def test_termination_on_back():
+    env = Go1Env("jump_in_place", obs_noise=False)
+    env.reset()
+    p = env.p
+    p.resetBasePositionAndOrientation(env.robot_id, [0, 0, 0.3], p.getQuaternionFromEuler([math.pi, 0, 0]))
+    for _ in range(100):
+        obs, r, terminated, truncated, info = env.step(env.home_action)
+        if terminated:
+            break
+    assert terminated and not truncated
+    assert info["reason"]
+    assert info["metrics"]["success"] is False
+    env.close()
+
+
+def test_termination_on_tilt_but_not_for_backflip():
+    for task, expect in (("jump_in_place", True), ("backflip", False)):
+        env = Go1Env(task, obs_noise=False)
+        env.reset()
+        p = env.p
+        pos, _ = p.getBasePositionAndOrientation(env.robot_id)
+        p.resetBasePositionAndOrientation(env.robot_id, [0, 0, 1.0], p.getQuaternionFromEuler([0, 0.7, 0]))
+        obs, r, terminated, truncated, info = env.step(env.home_action)
+        assert terminated == expect, info.get("reason")
+        if expect:
+            assert "tilt" in info["reason"]
+        env.close()
+
+
+def test_time_limit_is_truncation():
+    env = Go1Env("jump_in_place", obs_noise=False)
+    env.reset()
+    for k in range(env.max_steps):
+        obs, r, terminated, truncated, info = env.step(env.home_action)
+        assert not terminated
+    assert truncated and info["reason"] == "time limit" and info["metrics"]["success"] is True
+    assert env.max_steps == 300
+    env.close()
+
+
+# --- bad input ----------------------------------------------------------------------------------
+def test_bad_task_and_actions():
+    with pytest.raises(ValueError, match="unknown task"):
+        Go1Env("moonwalk")
+    env = Go1Env("jump_in_place")
+    env.reset()
+    with pytest.raises(ValueError, match="shape"):
+        env.step(np.zeros(5))
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([0, 0, np.nan, 0, 0, 0]))
+    env.close()
+
+
+# --- pitch ----------------------------------------------------------------------------------------
+def test_pitch_unwrap_through_pi():
+    angles = np.linspace(0, -2 * math.pi - 0.5, 200)  # a back-flip's rotation
+    u = 0.0
+    for a in angles:
+        wrapped = math.atan2(math.sin(a), math.cos(a))
+        u = go1_env.unwrap(u, wrapped)
+    assert u == pytest.approx(angles[-1])
+    q = (0.0, math.sin(-0.3 / 2), 0.0, math.cos(-0.3 / 2))  # 0.3 rad about -y: nose up
+    assert go1_env.pitch_from_quaternion(*q) == pytest.approx(-0.3)
+    q = (0.0, math.sin(2.0 / 2), 0.0, math.cos(2.0 / 2))  # past pi/2: no fold
+    assert go1_env.pitch_from_quaternion(*q) == pytest.approx(2.0)
+
+
+# --- open-loop jump: the world's sanity figures (reference sec. 9) --------------------------------
+def test_open_loop_jump_heights():
+    m_rigid, _ = go1_env.open_loop_jump(springs=False)
+    m_spring, _ = go1_env.open_loop_jump(springs=True)
+    assert 0.85 < m_rigid["max_height"] < 1.1
+    assert 1.1 < m_spring["max_height"] < 1.35
+    assert m_spring["jumps"] >= 1 and m_spring["landing_force"] > 200
+
+
+# --- rewards (paper Eqs. with Table IV / V values) -------------------------------------------------
+def test_kernels_and_normalise():
+    assert rewards.kernel(-2.0, 0.5, 0.3) == pytest.approx(0.5 * math.exp(-0.6))
+    assert rewards.gauss_kernel(0.15, 0.3, 0.0225) == pytest.approx(0.3 * math.exp(-1))
+    assert rewards.normalise(1.2, 0.9) == 1.0 and rewards.normalise(-0.1, 0.9) == 0.0
+    assert rewards.normalise(0.45, 0.9) == pytest.approx(0.5)
+
+
+def test_stage1_jump_in_place_by_hand():
+    total, terms = rewards.stage1_reward("jump_in_place", rise=0.45, theta_bar=0.1, drift=0.2,
+                                         forward=0.2, early=False)
+    h_n = 0.5
+    r_end = (0.3 * math.exp(-0.01 / 0.0225) + 0.05 * math.exp(-0.04 / 0.05) + 0.7) * h_n
+    assert terms["r_end"] == pytest.approx(r_end)
+    assert terms["r_bonus"] == pytest.approx(0.1 * h_n)
+    assert total == pytest.approx(r_end + 0.1 * h_n)
+    _, terms = rewards.stage1_reward("jump_in_place", 0.45, 0.1, 0.2, 0.2, early=True)
+    assert terms["r_bonus"] == pytest.approx(-(0.08 + 0.064 * h_n))
+
+
+def test_stage1_jump_forward_by_hand():
+    total, terms = rewards.stage1_reward("jump_forward", rise=0.15, theta_bar=0.2, drift=0.65,
+                                         forward=0.65, early=False)
+    h_n, d_n = 0.5, 0.5
+    r_end = (0.25 * math.exp(-0.04 / 0.0225) + 0.5 * d_n + 0.25) * h_n  # c_h = 0.25, not 25
+    assert terms["r_end"] == pytest.approx(r_end)
+    assert terms["r_bonus"] == pytest.approx(0.1 * (h_n + d_n))
+    _, terms = rewards.stage1_reward("jump_forward", 0.15, 0.2, 0.65, 0.65, early=True)
+    assert terms["r_bonus"] == pytest.approx(-(0.08 + 0.096 * (h_n + d_n)))
+
+
+def test_stage2_terms_by_hand():
+    c = rewards.STAGE2["jump_in_place"]
+    assert rewards.r_h(0.8, c) == pytest.approx(0.01 * 0.8)
+    assert rewards.r_h(0.2, c) == 0.0 and rewards.r_h(1.4, c) == 0.0
+    assert rewards.r_c(900.0, c) == pytest.approx(-1.5e-4 * 900)
+    assert rewards.r_c(700.0, c) == 0.0
+    assert rewards.r_d_jip(0.05, c) == pytest.approx(6.5e-4 * math.exp(-40 * 0.05))
+    dtau = np.array([3.0, 4.0, 0, 0, 0, 0])
+    assert rewards.r_s(dtau, c) == pytest.approx(3e-3 * math.exp(-0.1 * 5.0))
+    assert rewards.r_theta(-0.1, c) == pytest.approx(4.2e-3 * math.exp(-2.6))
+    assert rewards.r_bonus2_jip(1.1, True, c) == pytest.approx(-0.25 * 1.1)
+    assert rewards.r_bonus2_jip(1.1, False, c) == 0.0
+    cf = rewards.STAGE2["jump_forward"]
+    assert rewards.r_d_jf(0.7, cf) == pytest.approx(1.52e-2 * 0.7)
+    assert rewards.r_d_jf(2.0, cf) == pytest.approx(1.52e-2 * 1.3)
+    assert rewards.r_bonus2_jf(1.0, 1.2, False, cf) == pytest.approx(0.025 * 2.2)
+    assert rewards.r_bonus2_jf(1.0, 1.2, True, cf) == 0.0
+    total, terms = rewards.stage2_reward("jump_forward", h=0.5, f=900.0, drift=0.3, forward=0.3,
+                                         delta_tau=np.zeros(6), theta=0.0, done=True, early=False,
+                                         h_bar=1.0, d_bar=1.2)
+    assert set(terms) == {"r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus"}
+    assert total == pytest.approx(sum(terms.values()))
+    assert terms["r_c"] == pytest.approx(-1.2e-4 * 900)
+
+
+def test_imitation_reward():
+    a, b = np.array([0.1, 0.2, 0, 0, 0, 0]), np.zeros(6)
+    assert rewards.r_imitation(a, b, 0.5, 2.0) == pytest.approx(0.5 * math.exp(-2.0 * 0.05))
+    assert rewards.r_imitation(b, b, 0.5, 2.0) == pytest.approx(0.5)
+
+
+def test_env_stage1_reward_is_sparse():
+    env = Go1Env("jump_in_place", obs_noise=False)
+    env.reset()
+    for k in range(env.max_steps):
+        _, r, terminated, truncated, info = env.step(env.home_action)
+        if not (terminated or truncated):
+            assert r == 0.0
+    assert truncated and r == pytest.approx(sum(info["terms"].values()))
+    env.close()
+
+
+# --- speed (a loose floor; the README's figures come from python go1_env.py --bench) --------------
+def test_env_is_fast_enough():
+    env = Go1Env("jump_in_place")
+    env.reset()
+    import time
+    t0 = time.perf_counter()
+    for _ in range(300):
+        env.step(env.home_action)
+    rate = 300 / (time.perf_counter() - t0)
+    t0 = time.perf_counter()
+    for _ in range(50):
+        env.reset()
+    reset_ms = (time.perf_counter() - t0) / 50 * 1e3
+    env.close()
+    assert rate > 500, f"{rate:.0f} policy steps/s"
+    assert reset_ms < 20.0
