@@ -54,15 +54,19 @@ _libc = ctypes.CDLL(None)
 def _quiet_c_stdout():
     """PyBullet's C code prints a banner on import and on connect; keep the logs readable."""
     sys.stdout.flush()
-    saved, null = os.dup(1), os.open(os.devnull, os.O_WRONLY)
+    sys.stderr.flush()
+    saved = [os.dup(1), os.dup(2)]
+    null = os.open(os.devnull, os.O_WRONLY)
     os.dup2(null, 1)
+    os.dup2(null, 2)
     try:
         yield
     finally:
         _libc.fflush(None)  # C stdio buffers the banner: flush it into /dev/null, not later
-        os.dup2(saved, 1)
-        os.close(saved)
-        os.close(null)
+        os.dup2(saved[0], 1)
+        os.dup2(saved[1], 2)
+        for fd in saved + [null]:
+            os.close(fd)
 
 
 with _quiet_c_stdout():

@@ -319,3 +319,177 @@ def test_env_is_fast_enough():
     env.close()
     assert rate > 500, f"{rate:.0f} policy steps/s"
     assert reset_ms < 20.0
+
+
+# --- stage 1: ARS ---------------------------------------------------------------------------------
+import ars  # noqa: E402
+
+
+def test_ars_update_against_loop():
+    rng = np.random.default_rng(0)
+    N, P, b, alpha = 8, 5, 3, 0.03
+    theta, deltas = rng.normal(size=P), rng.normal(size=(N, P))
+    r_plus, r_minus = rng.normal(size=N), rng.normal(size=N)
+    new, top = ars.ars_update(theta, deltas, r_plus, r_minus, b, alpha)
+    # slow reference: sort by hand, sum in a loop
+    order = sorted(range(N), key=lambda k: -max(r_plus[k], r_minus[k]))[:b]
+    used = [r_plus[k] for k in order] + [r_minus[k] for k in order]
+    mu = sum(used) / len(used)
+    sigma = math.sqrt(sum((u - mu) ** 2 for u in used) / len(used))
+    step = np.zeros(P)
+    for k in order:
+        step += (r_plus[k] - r_minus[k]) * deltas[k]
+    assert sorted(top.tolist()) == sorted(order)
+    assert new == pytest.approx(theta + alpha / (b * sigma) * step)
+
+
+def test_normalizer_against_numpy():
+    rng = np.random.default_rng(1)
+    data = rng.normal(3.0, 2.0, size=(500, OBS_DIM))
+    norm = ars.Normalizer(OBS_DIM)
+    for chunk in np.array_split(data, 7):
+        norm.update(len(chunk), chunk.sum(0), (chunk ** 2).sum(0))
+    assert norm.mean == pytest.approx(data.mean(0))
+    assert norm.std == pytest.approx(data.std(0))
+    assert ars.Normalizer(3).std == pytest.approx(np.ones(3))  # before any data: identity
+
+
+def test_butterworth_step_response():
+    f = go1_env.LowPassFilter(np.zeros(1))
+    b, a = go1_env.BUTTER_B, go1_env.BUTTER_A
+    ys = [f(np.ones(1))[0] for _ in range(200)]
+    # direct recursion with the coefficients, zero history, unit step
+    x_h, y_h, ref = [0.0, 0.0], [0.0, 0.0], []
+    for _ in range(200):
+        y = b[0] + b[1] * x_h[0] + b[2] * x_h[1] - a[1] * y_h[0] - a[2] * y_h[1]
+        x_h, y_h = [1.0, x_h[0]], [y, y_h[0]]
+        ref.append(y)
+    assert ys == pytest.approx(ref)
+    assert ys[0] == pytest.approx(b[0])
+    assert ys[-1] == pytest.approx(1.0, abs=1e-3)  # unit DC gain
+    assert sum(b) / sum(a) == pytest.approx(1.0, abs=1e-5)
+    g = go1_env.LowPassFilter(np.full(2, 0.3))  # history started at the homing action
+    assert g(np.full(2, 0.3)) == pytest.approx([0.3, 0.3], abs=1e-5)
+
+
+def test_behaviour_selector_phases():
+    """The selector's guards (Sec. II-C) on hand-made states, for the jumps, pronk and back-flip."""
+    home = np.array([0, 0, 0.199, 0, 0, 0.199])
+    params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.full(6, 0.5),
+              "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
+    obs = np.zeros(OBS_DIM)
+    stand = {"vel": (0, 0, 0.0), "feet_in_contact": 4, "pitch_unwrapped": 0.0}
+    shuffle = {"vel": (0, 0, 0.3), "feet_in_contact": 0, "pitch_unwrapped": 0.0}  # slow: no flight
+    rising = {"vel": (0, 0, 2.0), "feet_in_contact": 0, "pitch_unwrapped": 0.0}
+    falling = {"vel": (0, 0, -1.0), "feet_in_contact": 0, "pitch_unwrapped": 0.0}
+    touch = {"vel": (0, 0, -1.0), "feet_in_contact": 2, "pitch_unwrapped": 0.0}
+
+    ctrl = go1_env.Stage1Controller(params, home, "jump_in_place")
+    a, landing = ctrl.act(obs, stand)
+    assert ctrl.phase == "takeoff" and not landing
+    assert a == pytest.approx(go1_env.LowPassFilter(home)(np.full(6, 0.5)))  # filtered policy
+    ctrl.act(obs, shuffle)
+    assert ctrl.phase == "takeoff"
+    a, landing = ctrl.act(obs, rising)
+    assert ctrl.phase == "flight" and a == pytest.approx(home) and not landing
+    a, landing = ctrl.act(obs, touch)
+    assert ctrl.phase == "landing" and a == pytest.approx(home) and landing
+    ctrl.act(obs, rising)
+    assert ctrl.phase == "landing"  # single jump: landing to the end
+
+    pronk = go1_env.Stage1Controller(params, home, "pronk")
+    for _ in range(5):
+        last, _ = pronk.act(obs, stand)
+    a, _ = pronk.act(obs, rising)
+    assert pronk.phase == "flight" and a == pytest.approx(last)  # holds the last take-off action
+    a, _ = pronk.act(obs, falling)
+    assert a == pytest.approx(home)  # past the apex: homing pose
+    pronk.act(obs, touch)
+    assert pronk.phase == "takeoff"  # touchdown hands back to the policy
+
+    flip = go1_env.Stage1Controller(params, home, "backflip")
+    flip.act(obs, stand)
+    a, _ = flip.act(obs, rising)
+    assert a == pytest.approx(go1_env.BACKFLIP_TUCK)
+    turned = dict(rising, pitch_unwrapped=-2.0)  # 2 rad backwards > 5 pi / 8
+    a, landing = flip.act(obs, turned)
+    assert a == pytest.approx(home) and not landing
+
+
+def _ars_args(tmp_path, *extra):
+    return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--n-directions", "2", "--n-top", "1",
+            "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--run-dir", str(tmp_path), *extra]
+
+
+def _progress(run_dir):
+    import csv
+    with open(os.path.join(run_dir, "progress.csv")) as f:
+        return list(csv.DictReader(f))
+
+
+def test_ars_end_to_end_and_resume(tmp_path):
+    a = tmp_path / "a"
+    out = run_script(*_ars_args(a, "--max-env-steps", "1201"))
+    assert out.returncode == 0, out.stderr
+    rows = _progress(a)
+    assert len(rows) == 2  # iteration 1 of 4 episodes has at most 1200 steps: 1201 needs two
+    params, meta = go1_env.load_stage1(str(a / "policy.npz"), task="jump_in_place", robot="springs")
+    assert params["W"].shape == (6, OBS_DIM) and meta["config"]["n_directions"] == 2
+    assert json.load(open(a / "config.json"))["task"] == "jump_in_place"
+    # an existing run folder is not overwritten
+    again = run_script(*_ars_args(a))
+    assert again.returncode == 2 and "exists" in again.stderr and "Traceback" not in again.stderr
+    # resume from a copy of the checkpoint after iteration 1 gives the same iteration 2
+    b = tmp_path / "b"
+    assert run_script(*_ars_args(b, "--max-env-steps", "1", "--workers", "1")).returncode == 0
+    res = run_script(*_ars_args(b, "--max-env-steps", "1201", "--workers", "1", "--resume"))
+    assert res.returncode == 0, res.stderr
+    rows_b = _progress(b)
+    keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return"]
+    assert [[r[k] for k in keys] for r in rows_b] == [[r[k] for k in keys] for r in rows]
+    pa, _ = go1_env.load_stage1(str(a / "policy.npz"))
+    pb, _ = go1_env.load_stage1(str(b / "policy.npz"))
+    assert np.array_equal(pa["W"], pb["W"]) and np.array_equal(pa["obs_mean"], pb["obs_mean"])
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--task", "moonwalk"], "unknown task"),
+    (["--robot", "soft"], "unknown robot"),
+    (["--n-top", "5"], "cannot exceed"),
+    (["--step-size", "0"], "must be positive"),
+    (["--max-env-steps", "-3"], "must be positive"),
+    (["--workers", "-1"], "must be positive"),
+])
+def test_ars_bad_input(tmp_path, flags, message):
+    out = run_script(*_ars_args(tmp_path / "x"), *flags)
+    assert out.returncode == 2
+    assert message in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+
+
+def test_evaluate_bad_files(tmp_path):
+    missing = run_script("evaluate.py", str(tmp_path / "none.npz"))
+    assert missing.returncode == 2 and "does not exist" in missing.stderr
+    junk = tmp_path / "junk.npz"
+    junk.write_bytes(b"not a policy")
+    out = run_script("evaluate.py", str(junk))
+    assert out.returncode == 2 and "not a readable" in out.stderr and "Traceback" not in out.stderr
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, W=np.zeros((6, 15)))
+    out = run_script("evaluate.py", str(foreign))
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+
+
+def test_policy_file_checks_task_and_robot(tmp_path):
+    params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
+              "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
+    path = str(tmp_path / "p.npz")
+    go1_env.save_stage1(path, params, "jump_forward", "rigid", {})
+    with pytest.raises(go1_env.PolicyFileError, match="task jump_forward"):
+        go1_env.load_stage1(path, task="jump_in_place")
+    with pytest.raises(go1_env.PolicyFileError, match="rigid robot"):
+        go1_env.load_stage1(path, robot="springs")
+    bad = dict(params, obs_mean=np.zeros(16), obs_std=np.ones(16))
+    go1_env.save_stage1(path, bad, "jump_forward", "rigid", {})
+    with pytest.raises(go1_env.PolicyFileError, match="observations"):
+        go1_env.load_stage1(path)
