@@ -493,3 +493,115 @@ def test_policy_file_checks_task_and_robot(tmp_path):
     go1_env.save_stage1(path, bad, "jump_forward", "rigid", {})
     with pytest.raises(go1_env.PolicyFileError, match="observations"):
         go1_env.load_stage1(path)
+
+
+# --- stage 2: PPO ---------------------------------------------------------------------------------
+def _stage1_file(path, task="jump_in_place", robot="springs"):
+    params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.array([0, -0.5, 0.5, 0, -0.5, 0.5]),
+              "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
+    go1_env.save_stage1(str(path), params, task, robot, {})
+    return str(path)
+
+
+def test_gae_against_definition():
+    import ppo
+    rng = np.random.default_rng(0)
+    T, gamma, lam = 12, 0.9, 0.8
+    r, v = rng.normal(size=T), rng.normal(size=T)
+    term = np.zeros(T, bool)
+    trunc = np.zeros(T, bool)
+    term[4], trunc[8] = True, True
+    tv = np.zeros(T)
+    tv[8] = 0.7
+    last = 0.3
+    adv, ret = ppo.gae(r, v, term, trunc, tv, last, gamma, lam)
+    # slow reference: A_t = sum_l (gamma lam)^l delta_{t+l} inside the episode
+    def next_value(t):
+        if term[t]:
+            return 0.0
+        if trunc[t]:
+            return tv[t]
+        return v[t + 1] if t + 1 < T else last
+    delta = [r[t] + gamma * next_value(t) - v[t] for t in range(T)]
+    for t in range(T):
+        ref, k = 0.0, t
+        while True:
+            ref += (gamma * lam) ** (k - t) * delta[k]
+            if term[k] or trunc[k] or k == T - 1:
+                break
+            k += 1
+        assert adv[t] == pytest.approx(ref)
+    assert ret == pytest.approx(adv + v)
+
+
+def test_clipped_loss_by_hand():
+    import ppo
+    import torch
+    old = torch.log(torch.tensor([0.5, 0.5, 0.5]))
+    new = torch.log(torch.tensor([0.6, 0.4, 0.9]))  # ratios 1.2, 0.8, 1.8
+    adv = torch.tensor([1.0, -2.0, 1.0])
+    # eps 0.1: min(1.2, 1.1) * 1 = 1.1; min(0.8 * -2, 0.9 * -2) = -1.8; min(1.8, 1.1) = 1.1
+    loss = ppo.ppo_loss(new, old, adv, 0.1)
+    assert loss.item() == pytest.approx(-(1.1 - 1.8 + 1.1) / 3)
+
+
+def test_stage2_save_load_same_actions(tmp_path):
+    import ppo
+    import torch
+    torch.manual_seed(0)
+    model = ppo.ActorCritic()
+    norm = ppo.RunningNorm(go1_env.OBS_DIM_FLIGHT)
+    norm.update(np.random.default_rng(0).normal(size=(50, go1_env.OBS_DIM_FLIGHT)))
+    path = str(tmp_path / "p.pt")
+    ppo.save_policy(path, model, norm, "jump_in_place", "springs", {})
+    layers, mean, std, meta = ppo.load_policy(path, task="jump_in_place", robot="springs")
+    runner = ppo.Stage2Runner(layers, mean, std)
+    obs = np.random.default_rng(1).normal(size=go1_env.OBS_DIM_FLIGHT)
+    with torch.no_grad():
+        direct = model.actor(torch.as_tensor(norm(obs), dtype=torch.float32)).clamp(-1, 1).numpy()
+    assert runner.act(obs, {})[0] == pytest.approx(direct, abs=1e-5)
+    with pytest.raises(go1_env.PolicyFileError, match="task jump_in_place"):
+        ppo.load_policy(path, task="jump_forward")
+    with pytest.raises(go1_env.PolicyFileError, match="springs robot"):
+        ppo.load_policy(path, robot="rigid")
+
+
+def test_ppo_end_to_end(tmp_path):
+    init = _stage1_file(tmp_path / "s1.npz")
+    run = tmp_path / "run"
+    out = run_script("ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "256",
+                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "2",
+                     "--bc-steps", "200", "--bc-epochs", "2", "--run-dir", str(run))
+    assert out.returncode == 0, out.stderr
+    import csv
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [r["phase"] for r in rows] == ["imitation", "finetune"]
+    ev = run_script("evaluate.py", str(run / "policy.pt"), "--episodes", "1", "--json", str(tmp_path / "e.json"))
+    assert ev.returncode == 0, ev.stderr
+    report = json.load(open(tmp_path / "e.json"))
+    assert report["stage"] == 2 and report["task"] == "jump_in_place"
+    assert len(report["episodes"][0]["trajectory"]) > 10
+    # resume continues from the checkpoint
+    res = run_script("ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "512",
+                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "2",
+                     "--run-dir", str(run), "--resume")
+    assert res.returncode == 0, res.stderr
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [r["update"] for r in rows] == ["1", "2", "3"]
+
+
+@pytest.mark.parametrize("case", ["task", "robot", "missing", "stage2_as_init"])
+def test_ppo_rejects_wrong_init(tmp_path, case):
+    if case == "task":
+        init = _stage1_file(tmp_path / "s1.npz", task="jump_forward")
+    elif case == "robot":
+        init = _stage1_file(tmp_path / "s1.npz", robot="rigid")
+    elif case == "missing":
+        init = str(tmp_path / "none.npz")
+    else:
+        init = str(tmp_path / "junk.pt")
+        open(init, "wb").write(b"junk")
+    out = run_script("ppo.py", "--init", init, "--run-dir", str(tmp_path / "run"))
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()

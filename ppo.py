@@ -1,0 +1,613 @@
+"""Stage 2: PPO refines the stage-1 jump (paper Sec. II-B-2, III-D-b).
+
+Two phases, one network:
+  1. imitation: reward r_ini = w_a exp(-w_b ||a - a_ars||^2) (Sec. II-B-2), where a_ars is what
+     the stage-1 controller (linear policy + 3 Hz filter + behaviour selector, run alongside in
+     the same state) would output; discount gamma_imitation. Ends when the mean action error
+     ||mu(s) - a_ars|| falls below imitation_target, or after imitation_steps.
+  2. fine-tuning: the dense reward of Eq. (2r) with Table V, discount gamma.
+The network sees the flight flag b (16-D observation) and acts in every phase: no selector,
+no filter.
+
+PPO (clipped surrogate, Schulman et al. 2017), per update:
+    collect rollout_steps transitions from the workers with pi_old
+    A_t = GAE(gamma, lambda) ;  R_t = A_t + V(s_t)
+    for epochs, for minibatches:  L = -min(rho A, clip(rho, 1-eps, 1+eps) A) + vf_coef (V - R)^2
+                                  rho = pi(a|s) / pi_old(a|s)
+Terminated vs truncated: an early termination is a true end (no bootstrap, V(s_T) = 0); the time
+limit is not (bootstrap with V of the last real observation).
+
+Symbols -> names: eps clip, lambda gae_lambda, w_a / w_b imitation weights.
+
+    python ppo.py --task jump_in_place --robot springs --init results/jump_in_place_springs/stage1.npz
+
+Run folder runs/<task>_<robot>_stage2_seed<seed>/: config.json, progress.csv, checkpoint.pt
+(for --resume) and policy.pt (what evaluate.py loads).
+"""
+import argparse
+import csv
+import json
+import math
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+from dataclasses import asdict, dataclass, fields
+from multiprocessing.connection import wait
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+import go1_env
+import rewards
+from go1_env import ACT_DIM, OBS_DIM, OBS_DIM_FLIGHT, Go1Env, PolicyFileError, Stage1Controller, check_task
+
+torch.set_num_threads(1)
+
+
+@dataclass
+class Config:
+    """PPO stage-2 settings; every field is a command-line flag."""
+
+    task: str = "jump_in_place"  # jump_in_place | jump_forward
+    robot: str = "springs"  # springs | rigid
+    init: str = ""  # stage-1 policy file to imitate (required)
+    seed: int = 1
+    imitation_steps: int = 1_000_000  # budget of the imitation phase [env steps]
+    imitation_target: float = 0.1  # end imitation when mean ||mu(s) - a_ars|| is below this
+    finetune_steps: int = 2_000_000  # budget of the dense-reward phase [env steps]
+    bc_steps: int = 0  # not in the paper: behaviour cloning on this many stage-1 steps first (0 = off)
+    bc_epochs: int = 30  # passes of supervised regression mu(s) -> a_ars over the cloning data
+    rollout_steps: int = 4096  # transitions per update, all workers together
+    minibatch: int = 128
+    epochs: int = 10
+    lr: float = 2e-4
+    gamma: float = 0.999  # fine-tuning discount
+    gamma_imitation: float = 0.9  # imitation discount (reference sec. 7)
+    gae_lambda: float = 0.95
+    clip: float = 0.1  # eps of the clipped surrogate (paper)
+    vf_coef: float = 0.5
+    ent_coef: float = 0.0
+    max_grad_norm: float = 0.5
+    log_std_init: float = -1.0  # initial log std of the Gaussian policy (std 0.37)
+    w_a: float = 0.1  # imitation reward scale
+    w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
+    obs_noise: bool = True
+    workers: int = 0  # rollout processes; 0 = number of cores
+    out: str = "runs"
+    run_dir: str = ""  # empty = <out>/<task>_<robot>_stage2_seed<seed>
+    resume: bool = False
+    overwrite: bool = False
+
+
+ROBOTS = ("springs", "rigid")
+HIDDEN = (64, 64)
+
+
+def validate(cfg):
+    check_task(cfg.task)
+    if cfg.task not in rewards.STAGE2:
+        raise ValueError(f"stage 2 has dense rewards for {', '.join(rewards.STAGE2)}, not {cfg.task}")
+    if cfg.robot not in ROBOTS:
+        raise ValueError(f"unknown robot {cfg.robot!r}; choose one of {', '.join(ROBOTS)}")
+    if not cfg.init:
+        raise ValueError("--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file")
+    if cfg.bc_steps < 0 or cfg.bc_epochs < 0:
+        raise ValueError("--bc-steps and --bc-epochs must be zero or positive")
+    for name in ("rollout_steps", "minibatch", "epochs"):
+        if getattr(cfg, name) <= 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    for name in ("imitation_steps", "finetune_steps"):
+        if getattr(cfg, name) < 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be zero or positive, got {getattr(cfg, name)}")
+    if cfg.imitation_steps + cfg.finetune_steps <= 0:
+        raise ValueError("the budget --imitation-steps + --finetune-steps must be positive")
+    for name in ("lr", "clip", "w_a", "w_b"):
+        if not getattr(cfg, name) > 0:
+            raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
+    if cfg.workers < 0:
+        raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
+    if cfg.resume and cfg.overwrite:
+        raise ValueError("choose either --resume or --overwrite, not both")
+
+
+# --- networks -----------------------------------------------------------------------------------
+def mlp(n_in, n_out):
+    return nn.Sequential(nn.Linear(n_in, HIDDEN[0]), nn.Tanh(), nn.Linear(HIDDEN[0], HIDDEN[1]), nn.Tanh(),
+                         nn.Linear(HIDDEN[1], n_out))
+
+
+class ActorCritic(nn.Module):
+    """Gaussian policy with a state-independent log std, and a value network, both [64, 64] tanh."""
+
+    def __init__(self, obs_dim=OBS_DIM_FLIGHT, act_dim=ACT_DIM, log_std_init=-1.0):
+        super().__init__()
+        self.actor = mlp(obs_dim, act_dim)
+        self.critic = mlp(obs_dim, 1)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        with torch.no_grad():  # small last layers: start near a = 0 and V = 0
+            self.actor[-1].weight.mul_(0.01)
+            self.actor[-1].bias.zero_()
+            self.critic[-1].weight.mul_(0.1)
+
+    def dist(self, obs):
+        return torch.distributions.Normal(self.actor(obs), self.log_std.exp())
+
+    def value(self, obs):
+        return self.critic(obs).squeeze(-1)
+
+
+def numpy_weights(net):
+    """Layers of a Sequential MLP as [(W, b), ...] numpy arrays, for the workers."""
+    return [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in net if isinstance(m, nn.Linear)]
+
+
+def np_forward(layers, x):
+    for i, (W, b) in enumerate(layers):
+        x = W @ x + b
+        if i < len(layers) - 1:
+            x = np.tanh(x)
+    return x
+
+
+# --- observation normaliser -----------------------------------------------------------------------
+class RunningNorm:
+    """Running mean / variance from (count, sum, sum of squares) batches; clipped output."""
+
+    def __init__(self, dim, clip=10.0):
+        self.n, self.mean, self.m2, self.clip = 0, np.zeros(dim), np.zeros(dim), clip
+
+    def update(self, x):
+        x = np.asarray(x, dtype=float)
+        count = x.shape[0]
+        if count == 0:
+            return
+        b_mean = x.mean(0)
+        b_m2 = ((x - b_mean) ** 2).sum(0)
+        n = self.n + count
+        delta = b_mean - self.mean
+        self.mean = self.mean + delta * count / n
+        self.m2 = self.m2 + b_m2 + delta ** 2 * self.n * count / n
+        self.n = n
+
+    @property
+    def std(self):
+        if self.n < 2:
+            return np.ones_like(self.mean)
+        return np.maximum(np.sqrt(self.m2 / self.n), 1e-3)
+
+    def __call__(self, x, mean=None, std=None):
+        mean = self.mean if mean is None else mean
+        std = self.std if std is None else std
+        return np.clip((x - mean) / std, -self.clip, self.clip)
+
+
+# --- GAE (Schulman et al. 2016) ---------------------------------------------------------------------
+def gae(rewards_, values, terminated, truncated, trunc_values, last_value, gamma, lam):
+    """Advantages and returns for one worker's rollout, all arrays (T,).
+
+    terminated[t]: s_{t+1} is terminal (no bootstrap). truncated[t]: the time limit ended the
+    episode after step t; its last real observation has value trunc_values[t]. last_value:
+    V(s_T) for the rollout's cut, bootstrapped unless the last step ended an episode."""
+    T = len(rewards_)
+    adv = np.zeros(T)
+    next_adv = 0.0
+    for t in reversed(range(T)):
+        if terminated[t]:
+            next_v, cont = 0.0, 0.0
+        elif truncated[t]:
+            next_v, cont = trunc_values[t], 0.0
+        else:
+            next_v = values[t + 1] if t + 1 < T else last_value
+            cont = 1.0
+        delta = rewards_[t] + gamma * next_v - values[t]  # TD error
+        next_adv = delta + gamma * lam * cont * next_adv
+        adv[t] = next_adv
+    return adv, adv + values
+
+
+def ppo_loss(new_logp, old_logp, adv, clip):
+    """Clipped surrogate: -mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A))."""
+    ratio = torch.exp(new_logp - old_logp)
+    return -torch.min(ratio * adv, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * adv).mean()
+
+
+# --- rollout workers ----------------------------------------------------------------------------------
+class RolloutWorker:
+    """One env, its stage-1 controller (the imitation target) and the episode in progress."""
+
+    def __init__(self, index, cfg_dict, stage1_params):
+        self.cfg = cfg_dict
+        self.env = Go1Env(cfg_dict["task"], springs=cfg_dict["robot"] == "springs", obs_noise=cfg_dict["obs_noise"],
+                          seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2)
+        self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
+        self.rng = np.random.default_rng([cfg_dict["seed"], index])
+        self.obs = None
+
+    def _new_episode(self):
+        self.obs, self.info = self.env.reset()
+        self.info["pitch0"] = self.env.pitch0
+        self.teacher.reset()
+        self.ep_return, self.ep_terms = 0.0, {}
+
+    def collect(self, n_steps, actor, critic, log_std, mean, std, phase):
+        T = n_steps
+        out = {k: np.zeros((T, OBS_DIM_FLIGHT)) for k in ("obs_raw", "obs")}
+        out.update({k: np.zeros((T, ACT_DIM)) for k in ("actions", "a_ars", "mu")})
+        out.update({k: np.zeros(T) for k in ("logp", "values", "rewards", "trunc_values", "imit_err")})
+        out.update({k: np.zeros(T, dtype=bool) for k in ("terminated", "truncated")})
+        episodes = []
+        std_a = np.exp(log_std)
+        if self.obs is None:
+            self._new_episode()
+        for t in range(T):
+            s = np.clip((self.obs - mean) / std, -10.0, 10.0)
+            mu = np_forward(actor, s)
+            a = mu + std_a * self.rng.standard_normal(ACT_DIM)
+            logp = float(-0.5 * (((a - mu) / std_a) ** 2).sum() - np.log(std_a).sum() - 0.5 * ACT_DIM * math.log(2 * math.pi))
+            a_ars, landing = self.teacher.act(self.obs, self.info)  # what stage 1 would do here
+            if phase == "teacher":  # behaviour-cloning data: the stage-1 controller itself acts
+                a, mu = a_ars.copy(), a_ars.copy()
+            a_env = np.clip(a, -1.0, 1.0)
+            obs, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
+            r = rewards.r_imitation(a_env, a_ars, self.cfg["w_a"], self.cfg["w_b"]) if phase == "imitation" else r_env
+            out["obs_raw"][t], out["obs"][t], out["actions"][t], out["mu"][t] = self.obs, s, a, mu
+            out["a_ars"][t], out["logp"][t], out["rewards"][t] = a_ars, logp, r
+            out["values"][t] = np_forward(critic, s)[0]
+            out["imit_err"][t] = float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars))
+            out["terminated"][t], out["truncated"][t] = terminated, truncated
+            self.ep_return += r
+            for k, v in info["terms"].items():
+                self.ep_terms[k] = self.ep_terms.get(k, 0.0) + v
+            self.obs, self.info = obs, info
+            self.info["pitch0"] = self.env.pitch0
+            if truncated:
+                out["trunc_values"][t] = np_forward(critic, np.clip((obs - mean) / std, -10, 10))[0]
+            if terminated or truncated:
+                m = info["metrics"]
+                episodes.append({"return": self.ep_return, "terms": self.ep_terms, "max_height": m["max_height"],
+                                 "distance": m["distance"], "success": m["success"],
+                                 "landing_force": m["landing_force"]})
+                self._new_episode()
+        out["last_value"] = float(np_forward(critic, np.clip((self.obs - mean) / std, -10, 10))[0])
+        out["episodes"] = episodes
+        return out
+
+
+def worker_main(index, conn, cfg_dict, stage1_params):
+    try:
+        worker = RolloutWorker(index, cfg_dict, stage1_params)
+        while True:
+            msg = conn.recv()
+            if msg is None:
+                break
+            conn.send(("ok", index, worker.collect(*msg)))
+    except (EOFError, KeyboardInterrupt):
+        pass
+    except Exception as e:
+        conn.send(("error", index, f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
+
+
+class WorkerPool:
+    """Worker processes, each with its own env; a dead or failing worker stops the run."""
+
+    def __init__(self, n, cfg_dict, stage1_params):
+        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        self.procs, self.conns = [], []
+        for i in range(n):
+            parent, child = ctx.Pipe()
+            p = ctx.Process(target=worker_main, args=(i, child, cfg_dict, stage1_params), daemon=True)
+            p.start()
+            child.close()
+            self.procs.append(p)
+            self.conns.append(parent)
+
+    def collect(self, steps_each, *args):
+        for conn in self.conns:
+            conn.send((steps_each, *args))
+        results = [None] * len(self.conns)
+        while any(r is None for r in results):
+            waiting = [i for i, r in enumerate(results) if r is None]
+            ready = wait([self.conns[i] for i in waiting] + [self.procs[i].sentinel for i in waiting], timeout=5.0)
+            for i in waiting:
+                if self.conns[i] in ready or self.conns[i].poll():
+                    try:
+                        msg = self.conns[i].recv()
+                    except EOFError:
+                        raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
+                    if msg[0] == "error":
+                        raise RuntimeError(f"worker {msg[1]} failed: {msg[2]}")
+                    results[i] = msg[2]
+                elif not self.procs[i].is_alive():
+                    raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})")
+        return results
+
+    def close(self):
+        for conn in self.conns:
+            try:
+                conn.send(None)
+            except (BrokenPipeError, OSError):
+                pass
+        for p in self.procs:
+            p.join(timeout=2.0)
+            if p.is_alive():
+                p.terminate()
+
+
+# --- policy file --------------------------------------------------------------------------------------
+FORMAT = "go1-stage2"
+
+
+def save_policy(path, model, norm, task, robot, config):
+    obj = {"format": FORMAT, "task": task, "robot": robot, "stage": 2, "obs_dim": OBS_DIM_FLIGHT,
+           "act_dim": ACT_DIM, "actor": model.actor.state_dict(), "log_std": model.log_std.detach().clone(),
+           "obs_mean": torch.tensor(norm.mean), "obs_std": torch.tensor(norm.std), "config": json.dumps(config)}
+    tmp = path + ".tmp"
+    torch.save(obj, tmp)
+    os.replace(tmp, path)
+
+
+def load_policy(path, task=None, robot=None):
+    """-> (actor layers as numpy, obs_mean, obs_std, meta); checks format, task, robot, sizes."""
+    if not os.path.isfile(path):
+        raise PolicyFileError(f"policy file {path} does not exist")
+    try:
+        obj = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:
+        raise PolicyFileError(f"{path} is not a readable stage-2 policy file ({type(e).__name__})") from None
+    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
+        raise PolicyFileError(f"{path} is not a stage-2 policy file")
+    if task is not None and obj["task"] != task:
+        raise PolicyFileError(f"{path} was trained for task {obj['task']}, not {task}")
+    if robot is not None and obj["robot"] != robot:
+        raise PolicyFileError(f"{path} was trained for the {obj['robot']} robot, not {robot}")
+    if obj["obs_dim"] != OBS_DIM_FLIGHT or tuple(obj["obs_mean"].shape) != (OBS_DIM_FLIGHT,):
+        raise PolicyFileError(f"{path} expects {obj['obs_dim']}-D observations, stage 2 uses {OBS_DIM_FLIGHT}")
+    net = mlp(OBS_DIM_FLIGHT, ACT_DIM)
+    net.load_state_dict(obj["actor"])
+    meta = {k: obj[k] for k in ("task", "robot", "stage", "obs_dim")}
+    meta["config"] = json.loads(obj["config"])
+    return numpy_weights(net), obj["obs_mean"].numpy(), obj["obs_std"].numpy(), meta
+
+
+class Stage2Runner:
+    """The trained network as a controller: deterministic mean action, no selector, no filter."""
+
+    def __init__(self, layers, mean, std):
+        self.layers, self.mean, self.std = layers, mean, std
+
+    def reset(self):
+        pass
+
+    def act(self, obs, info):
+        s = np.clip((obs - self.mean) / self.std, -10.0, 10.0)
+        return np.clip(np_forward(self.layers, s), -1.0, 1.0), False
+
+
+def load_stage2_runner(path):
+    """For evaluate.py: -> (stage, meta, springs, make(env) -> controller)."""
+    layers, mean, std, meta = load_policy(path)
+    return 2, meta, meta["robot"] == "springs", lambda env: Stage2Runner(layers, mean, std)
+
+
+# --- main ----------------------------------------------------------------------------------------------
+def parse_args(argv=None):
+    parser = argparse.ArgumentParser(description="Stage 2: PPO warm-started from a stage-1 policy (see the docstring).")
+    for f in fields(Config):
+        flag = "--" + f.name.replace("_", "-")
+        if isinstance(f.default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            parser.add_argument(flag, type=type(f.default), default=f.default)
+    return Config(**vars(parser.parse_args(argv)))
+
+
+def prepare_run_dir(cfg):
+    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage2_seed{cfg.seed}")
+    if cfg.resume:
+        if not os.path.isfile(os.path.join(run_dir, "checkpoint.pt")):
+            raise ValueError(f"--resume: no checkpoint in {run_dir}")
+    elif os.path.exists(run_dir) and os.listdir(run_dir) and not cfg.overwrite:
+        raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
+    try:
+        os.makedirs(run_dir, exist_ok=True)
+        probe = os.path.join(run_dir, ".write_test")
+        open(probe, "w").close()
+        os.remove(probe)
+    except OSError as e:
+        raise ValueError(f"cannot write to run folder {run_dir}: {e.strerror}") from None
+    return run_dir
+
+
+PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", "r_h", "r_c", "r_d", "r_s",
+                   "r_theta", "r_bonus", "imitation_error", "max_height", "distance", "landing_force",
+                   "success", "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac"]
+
+
+def behaviour_cloning(cfg, model, norm, pool, n_workers, rng):
+    """Not in the paper (an option): regress the actor's mean onto the stage-1 controller's
+    actions along its own trajectories before the imitation phase."""
+    t0 = time.time()
+    parts = pool.collect(math.ceil(cfg.bc_steps / n_workers), numpy_weights(model.actor),
+                         numpy_weights(model.critic), model.log_std.detach().numpy().copy(),
+                         norm.mean.copy(), norm.std.copy(), "teacher")
+    raw = np.concatenate([p["obs_raw"] for p in parts])
+    norm.update(raw)
+    obs = torch.as_tensor(norm(raw), dtype=torch.float32)
+    target = torch.as_tensor(np.concatenate([p["a_ars"] for p in parts]), dtype=torch.float32)
+    assert obs.shape[0] == target.shape[0]
+    bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
+    for epoch in range(cfg.bc_epochs):
+        perm = rng.permutation(obs.shape[0])
+        for i in range(0, len(perm), cfg.minibatch):
+            idx = torch.as_tensor(perm[i:i + cfg.minibatch])
+            loss = ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean()
+            bc_opt.zero_grad()
+            loss.backward()
+            bc_opt.step()
+    with torch.no_grad():
+        err = (model.actor(obs).clamp(-1, 1) - target).norm(dim=-1).mean().item()
+    print(f"behaviour cloning: {obs.shape[0]} stage-1 steps, {cfg.bc_epochs} epochs, action error {err:.3f}, "
+          f"{time.time() - t0:.0f} s", flush=True)
+
+
+def train(cfg):
+    validate(cfg)
+    stage1_params, stage1_meta = go1_env.load_stage1(cfg.init, task=cfg.task, robot=cfg.robot)
+    run_dir = prepare_run_dir(cfg)
+    n_workers = cfg.workers or os.cpu_count() or 1
+    steps_each = math.ceil(cfg.rollout_steps / n_workers)
+    torch.manual_seed(cfg.seed)
+    rng = np.random.default_rng(cfg.seed)
+    model = ActorCritic(log_std_init=cfg.log_std_init)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
+    norm = RunningNorm(OBS_DIM_FLIGHT)
+    update, env_steps, phase, phase_steps, wall_offset = 0, 0, "imitation", 0, 0.0
+    if cfg.imitation_steps == 0:
+        phase = "finetune"
+    ckpt_path, progress_path = os.path.join(run_dir, "checkpoint.pt"), os.path.join(run_dir, "progress.csv")
+    if cfg.resume:
+        ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
+        model.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"].numpy(), ck["norm_m2"].numpy()
+        update, env_steps, phase_steps = int(ck["update"]), int(ck["env_steps"]), int(ck["phase_steps"])
+        phase, wall_offset = ck["phase"], float(ck["wall_time"])
+        rng = np.random.default_rng([cfg.seed, update])
+        torch.manual_seed(cfg.seed + update)
+        with open(progress_path) as f:
+            rows = [r for r in csv.DictReader(f) if int(r["update"]) <= update]
+        with open(progress_path, "w", newline="") as f:
+            w = csv.DictWriter(f, PROGRESS_FIELDS)
+            w.writeheader()
+            w.writerows(rows)
+        print(f"resuming {run_dir} at update {update} ({phase}), {env_steps} env steps", flush=True)
+    else:
+        with open(progress_path, "w", newline="") as f:
+            csv.DictWriter(f, PROGRESS_FIELDS).writeheader()
+    config = asdict(cfg) | {"workers": n_workers, "run_dir": run_dir, "stage": 2}
+    with open(os.path.join(run_dir, "config.json"), "w") as f:
+        json.dump(config, f, indent=2)
+
+    cfg_dict = asdict(cfg)
+    pool = WorkerPool(n_workers, cfg_dict, stage1_params)
+    total_budget = cfg.imitation_steps + cfg.finetune_steps
+    t_start = time.time() - wall_offset
+    try:
+        if cfg.bc_steps > 0 and not cfg.resume:
+            behaviour_cloning(cfg, model, norm, pool, n_workers, rng)
+        while True:
+            budget = cfg.imitation_steps if phase == "imitation" else cfg.finetune_steps
+            if phase_steps >= budget:
+                if phase == "imitation":
+                    phase, phase_steps = "finetune", 0
+                    continue
+                break
+            t0 = time.time()
+            actor_w, critic_w = numpy_weights(model.actor), numpy_weights(model.critic)
+            log_std = model.log_std.detach().numpy().copy()
+            mean, std = norm.mean.copy(), norm.std.copy()
+            parts = pool.collect(steps_each, actor_w, critic_w, log_std, mean, std, phase)
+            t_collect = time.time() - t0
+
+            gamma = cfg.gamma_imitation if phase == "imitation" else cfg.gamma
+            advs, rets = [], []
+            for part in parts:  # GAE per worker: each is its own stream of episodes
+                a, r = gae(part["rewards"], part["values"], part["terminated"], part["truncated"],
+                           part["trunc_values"], part["last_value"], gamma, cfg.gae_lambda)
+                advs.append(a)
+                rets.append(r)
+            cat = lambda k: np.concatenate([p[k] for p in parts])  # noqa: E731
+            obs_b = torch.as_tensor(cat("obs"), dtype=torch.float32)
+            act_b = torch.as_tensor(cat("actions"), dtype=torch.float32)
+            logp_b = torch.as_tensor(cat("logp"), dtype=torch.float32)
+            adv_b = torch.as_tensor(np.concatenate(advs), dtype=torch.float32)
+            ret_b = torch.as_tensor(np.concatenate(rets), dtype=torch.float32)
+            N = obs_b.shape[0]
+            assert obs_b.shape == (N, OBS_DIM_FLIGHT) and act_b.shape == (N, ACT_DIM)
+            assert adv_b.shape == ret_b.shape == logp_b.shape == (N,)
+            if not (torch.isfinite(adv_b).all() and torch.isfinite(obs_b).all()):
+                raise RuntimeError(f"non-finite rollout data at update {update}; the last good checkpoint is kept")
+
+            pg_losses, v_losses = [], []
+            for _ in range(cfg.epochs):
+                perm = rng.permutation(N)
+                for i in range(0, N, cfg.minibatch):
+                    idx = torch.as_tensor(perm[i:i + cfg.minibatch])
+                    adv = adv_b[idx]
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+                    dist = model.dist(obs_b[idx])
+                    new_logp = dist.log_prob(act_b[idx]).sum(-1)
+                    pg = ppo_loss(new_logp, logp_b[idx], adv, cfg.clip)
+                    v = ((model.value(obs_b[idx]) - ret_b[idx]) ** 2).mean()
+                    loss = pg + cfg.vf_coef * v - cfg.ent_coef * dist.entropy().sum(-1).mean()
+                    opt.zero_grad()
+                    loss.backward()
+                    nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+                    opt.step()
+                    pg_losses.append(pg.item())
+                    v_losses.append(v.item())
+            if not all(torch.isfinite(p).all() for p in model.parameters()):
+                raise RuntimeError(f"the update made the network non-finite at update {update}; "
+                                   "the last good checkpoint is kept")
+            norm.update(cat("obs_raw"))
+            update += 1
+            env_steps += N
+            phase_steps += N
+            wall = time.time() - t_start
+            t_learn = time.time() - t0 - t_collect
+
+            eps = [e for p in parts for e in p["episodes"]]
+            imit_err = float(cat("imit_err").mean())
+            row = {"update": update, "phase": phase, "env_steps": env_steps, "wall_time": round(wall, 2),
+                   "imitation_error": imit_err, "episodes": len(eps),
+                   "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": float(np.mean(pg_losses)),
+                   "v_loss": float(np.mean(v_losses)), "learn_frac": t_learn / (t_learn + t_collect)}
+            if eps:
+                row.update(mean_return=float(np.mean([e["return"] for e in eps])),
+                           max_height=float(np.mean([e["max_height"] for e in eps])),
+                           distance=float(np.mean([e["distance"] for e in eps])),
+                           landing_force=float(np.mean([e["landing_force"] for e in eps])),
+                           success=float(np.mean([e["success"] for e in eps])))
+                for k in ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus"):
+                    row[k] = float(np.mean([e["terms"].get(k, 0.0) for e in eps]))
+            with open(progress_path, "a", newline="") as f:
+                csv.DictWriter(f, PROGRESS_FIELDS).writerow(row)
+            tmp = ckpt_path + ".tmp"
+            torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
+                        "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2), "update": update,
+                        "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "wall_time": wall,
+                        "config": json.dumps(config)}, tmp)
+            os.replace(tmp, ckpt_path)
+            save_policy(os.path.join(run_dir, "policy.pt"), model, norm, cfg.task, cfg.robot, config)
+            eta = wall / max(env_steps, 1) * max(total_budget - env_steps, 0)
+            ep = (f" | R {row['mean_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
+                  f"ok {row['success']:.0%}") if eps else ""
+            print(f"upd {update:4d} {phase:9s} | steps {env_steps:8d} | err {imit_err:.3f}{ep} | "
+                  f"std {row['policy_std']:.2f} learn {row['learn_frac']:.0%} | {wall / 60:5.1f} min, "
+                  f"ETA {eta / 60:5.1f} min", flush=True)
+            if phase == "imitation" and imit_err < cfg.imitation_target:
+                print(f"imitation reached error {imit_err:.3f} < {cfg.imitation_target} after {phase_steps} steps",
+                      flush=True)
+                phase, phase_steps = "finetune", 0
+    finally:
+        pool.close()
+    print(f"done: {run_dir}/policy.pt", flush=True)
+    return run_dir
+
+
+def main(argv=None):
+    try:
+        train(parse_args(argv))
+    except (ValueError, RuntimeError, PolicyFileError) as e:
+        print(f"ppo.py: error: {str(e).splitlines()[0]}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("ppo.py: interrupted; continue with --resume", file=sys.stderr)
+        sys.exit(130)
+
+
+if __name__ == "__main__":
+    main()
