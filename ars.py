@@ -358,7 +358,9 @@ def train(cfg):
         iteration, env_steps, wall_offset = int(ck["iteration"]), int(ck["env_steps"]), float(ck["wall_time"])
         # keep only the progress rows the checkpoint covers
         with open(progress_path) as f:
-            rows = [r for r in csv.DictReader(f) if int(r["iteration"]) <= iteration]
+            # a kill during an append can leave a partial last line: keep whole rows only
+            rows = [r for r in csv.DictReader(f)
+                    if r.get("iteration", "").isdigit() and None not in r.values() and int(r["iteration"]) <= iteration]
         with open(progress_path, "w", newline="") as f:
             w = csv.DictWriter(f, PROGRESS_FIELDS)
             w.writeheader()

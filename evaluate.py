@@ -57,6 +57,49 @@ def run_policy_episode(env, controller, seed):
             return m
 
 
+def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
+    """One episode rendered headless with PyBullet's CPU renderer, written as an animated GIF;
+    optionally also a strip of six snapshots side by side (paper Figs. 1-2)."""
+    from PIL import Image
+
+    stage, meta, springs, make = load_policy(policy_path)
+    env = Go1Env(meta["task"], springs=springs, obs_noise=True, flight_flag=(stage == 2), reward_stage=stage)
+    controller = make(env)
+    obs, info = env.reset(seed=seed)
+    controller.reset()
+    p = env.p
+    every = max(1, int(round(1.0 / (fps * go1_env.POLICY_DT))))
+    frames = []
+    width, height = size
+    proj = p.computeProjectionMatrixFOV(fov=50, aspect=width / height, nearVal=0.05, farVal=10.0)
+
+    def snap():
+        x, _, z = info["pos"]
+        view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[x, 0, 0.5], distance=2.2, yaw=0,
+                                                   pitch=-8, roll=0, upAxisIndex=2)
+        img = p.getCameraImage(width, height, view, proj, renderer=go1_env.pybullet.ER_TINY_RENDERER)[2]
+        frames.append(Image.fromarray(np.reshape(np.asarray(img, dtype=np.uint8), (height, width, 4))[:, :, :3]))
+
+    snap()
+    while True:
+        info["pitch0"] = env.pitch0
+        action, landing = controller.act(obs, info)
+        obs, _, terminated, truncated, info = env.step(action, landing=landing)
+        if env.t % every == 0:
+            snap()
+        if terminated or truncated:
+            break
+    env.close()
+    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    if strip:
+        picks = [frames[int(i)] for i in np.linspace(0, min(len(frames) - 1, int(1.6 * fps)), 6)]
+        sheet = Image.new("RGB", (width * len(picks), height))
+        for i, im in enumerate(picks):
+            sheet.paste(im, (i * width, 0))
+        sheet.save(strip)
+    return len(frames)
+
+
 def summarise(episodes):
     out = {}
     for key in SUMMARY_METRICS + ("return",):
@@ -104,10 +147,16 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")
     parser.add_argument("--no-noise", action="store_true", help="evaluate without observation noise")
+    parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF instead")
+    parser.add_argument("--strip", default="", help="with --gif: also a PNG strip of six snapshots")
     args = parser.parse_args(argv)
     try:
         if args.episodes <= 0:
             raise ValueError(f"--episodes must be positive, got {args.episodes}")
+        if args.gif:
+            n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip)
+            print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
+            return
         report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise)
         print_table(report)
         if args.json:

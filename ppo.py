@@ -478,7 +478,9 @@ def train(cfg):
         rng = np.random.default_rng([cfg.seed, update])
         torch.manual_seed(cfg.seed + update)
         with open(progress_path) as f:
-            rows = [r for r in csv.DictReader(f) if int(r["update"]) <= update]
+            # a kill during an append can leave a partial last line: keep whole rows only
+            rows = [r for r in csv.DictReader(f)
+                    if r.get("update", "").isdigit() and None not in r.values() and int(r["update"]) <= update]
         with open(progress_path, "w", newline="") as f:
             w = csv.DictWriter(f, PROGRESS_FIELDS)
             w.writeheader()

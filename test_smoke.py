@@ -605,3 +605,174 @@ def test_ppo_rejects_wrong_init(tmp_path, case):
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
+
+
+# --- robustness -------------------------------------------------------------------------------------
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_ENV = {}
+
+
+@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(st.lists(st.floats(min_value=-1e12, max_value=1e12, allow_nan=False), min_size=6, max_size=6),
+                min_size=1, max_size=40), st.booleans())
+def test_env_survives_any_finite_actions(actions, landing):
+    env = _ENV.setdefault("env", Go1Env("backflip", obs_noise=True))
+    obs, _ = env.reset(seed=0)
+    for a in actions:
+        obs, r, terminated, truncated, info = env.step(np.array(a), landing=landing)
+        assert np.all(np.isfinite(obs)) or terminated
+        assert math.isfinite(r)
+        if terminated or truncated:
+            assert "metrics" in info and info["reason"]
+            break
+
+
+# --- the whole chain with tiny budgets -----------------------------------------------------------------
+def test_run_all_smoke(tmp_path):
+    env = dict(os.environ, SMOKE="1", RUN=str(tmp_path / "run"))
+    out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    res = tmp_path / "run" / "results"
+    for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid"):
+        for f in ("stage1.npz", "stage2.pt", "eval_stage1.json", "eval_stage2.json", "stage1_progress.csv",
+                  "stage2_progress.csv"):
+            assert (res / name / f).is_file(), f"{name}/{f} missing"
+        assert (res / "figures" / f"{name}.gif").is_file()
+        assert (res / "figures" / f"learning_{name}.png").is_file()
+    assert (res / "figures" / "ars_linear_vs_mlp.png").is_file()
+    assert (res / "figures" / "trajectory_jump_forward.png").is_file()
+    md = (res / "RESULTS.md").read_text()
+    # RESULTS.md's numbers are the evaluation JSON's
+    rep = json.load(open(res / "jump_forward_rigid" / "eval_stage2.json"))
+    s = rep["summary"]["max_height"]
+    assert f"{s['mean']:.3f} ± {s['std']:.3f}" in md
+    assert not os.path.exists(os.path.join(HERE, "results", "RESULTS.md.tmp"))
+
+
+# --- reliability: kills, determinism, dead workers, bad input ------------------------------------------
+def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
+    import signal
+    import time as _time
+    flags = ["ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1", "--eval-episodes", "0",
+             "--max-env-steps", "4000"]
+    whole = tmp_path / "whole"
+    assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
+    cut = tmp_path / "cut"
+    proc = subprocess.Popen([PY, *flags, "--run-dir", str(cut)], cwd=HERE, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = _time.time() + 120
+    while _time.time() < deadline:
+        if (cut / "checkpoint.npz").exists() and len(_progress(cut)) >= 2:
+            break
+        _time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert len(_progress(cut)) < len(_progress(whole)), "the run ended before it could be killed"
+    res = run_script(*flags, "--run-dir", str(cut), "--resume")
+    assert res.returncode == 0, res.stderr
+    keys = ["iteration", "env_steps", "mean_return", "max_return"]
+    assert [[r[k] for k in keys] for r in _progress(cut)] == [[r[k] for k in keys] for r in _progress(whole)]
+    a, _ = go1_env.load_stage1(str(whole / "policy.npz"))
+    b, _ = go1_env.load_stage1(str(cut / "policy.npz"))
+    assert np.array_equal(a["W"], b["W"]) and np.array_equal(a["obs_std"], b["obs_std"])
+    assert not list(cut.glob("*.tmp*"))
+
+
+def test_ars_same_seed_same_curve_any_worker_count(tmp_path):
+    flags = ["ars.py", "--n-directions", "3", "--n-top", "2", "--eval-episodes", "1", "--max-env-steps", "2500"]
+    for w in ("1", "2"):
+        assert run_script(*flags, "--workers", w, "--run-dir", str(tmp_path / w)).returncode == 0
+    keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return", "max_height"]
+    rows1, rows2 = _progress(tmp_path / "1"), _progress(tmp_path / "2")
+    assert len(rows1) >= 2
+    assert [[r[k] for k in keys] for r in rows1] == [[r[k] for k in keys] for r in rows2]
+
+
+def test_ppo_same_seed_same_first_updates(tmp_path):
+    import csv
+    init = _stage1_file(tmp_path / "s1.npz")
+    flags = ["ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "256", "--rollout-steps",
+             "256", "--minibatch", "64", "--epochs", "2", "--workers", "1"]
+    for name in ("a", "b"):
+        out = run_script(*flags, "--run-dir", str(tmp_path / name))
+        assert out.returncode == 0, out.stderr
+    keys = ["update", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "policy_std"]
+    ra = list(csv.DictReader(open(tmp_path / "a" / "progress.csv")))
+    rb = list(csv.DictReader(open(tmp_path / "b" / "progress.csv")))
+    assert [[r[k] for k in keys] for r in ra] == [[r[k] for k in keys] for r in rb]
+
+
+def test_failing_or_dead_worker_stops_the_run():
+    import signal
+    import time as _time
+    pool = ars.WorkerPool(2, "jump_in_place", True, False)
+    try:
+        bad = {"kind": "linear", "W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
+               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
+        with pytest.raises(RuntimeError, match=r"worker \d failed: ValueError"):
+            pool.run([(bad, 0)])
+    finally:
+        pool.close()
+    pool = ars.WorkerPool(2, "jump_in_place", True, False)
+    try:
+        os.kill(pool.procs[1].pid, signal.SIGKILL)
+        good = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
+                "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
+        t0 = _time.time()
+        with pytest.raises(RuntimeError, match="worker 1 died"):
+            pool.run([(good, k) for k in range(6)])
+        assert _time.time() - t0 < 30
+    finally:
+        pool.close()
+
+
+@pytest.mark.parametrize("flags, message", [
+    (["--task", "moonwalk"], "unknown task"),
+    (["--robot", "soft"], "unknown robot"),
+    (["--lr", "0"], "must be positive"),
+    (["--lr", "-1e-3"], "must be positive"),
+    (["--finetune-steps", "-5"], "must be zero or positive"),
+    (["--imitation-steps", "0", "--finetune-steps", "0"], "must be positive"),
+    (["--workers", "-2"], "must be positive"),
+])
+def test_ppo_bad_input(tmp_path, flags, message):
+    init = _stage1_file(tmp_path / "s1.npz")
+    out = run_script("ppo.py", "--init", init, "--run-dir", str(tmp_path / "run"), *flags)
+    assert out.returncode == 2 and message in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
+def test_unwritable_output_folders(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("x")
+    out = run_script(*_ars_args(blocker / "run"))
+    assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
+    init = _stage1_file(tmp_path / "s1.npz")
+    out = run_script("ppo.py", "--init", init, "--run-dir", str(blocker / "run"))
+    assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
+    out = run_script("evaluate.py", init, "--episodes", "1", "--json", str(blocker / "e.json"))
+    assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_truncated_policy_files(tmp_path):
+    init = _stage1_file(tmp_path / "s1.npz")
+    data = open(init, "rb").read()
+    cut = tmp_path / "cut.npz"
+    cut.write_bytes(data[: len(data) // 2])
+    out = run_script("evaluate.py", str(cut))
+    assert out.returncode == 2 and "not a readable" in out.stderr and "Traceback" not in out.stderr
+    import ppo
+    import torch
+    path = str(tmp_path / "p.pt")
+    ppo.save_policy(path, ppo.ActorCritic(), ppo.RunningNorm(16), "jump_in_place", "springs", {})
+    data = open(path, "rb").read()
+    cut_pt = tmp_path / "cut.pt"
+    cut_pt.write_bytes(data[: len(data) // 2])
+    out = run_script("evaluate.py", str(cut_pt))
+    assert out.returncode == 2 and "not a readable" in out.stderr and "Traceback" not in out.stderr
+    torch.save({"something": 1}, str(tmp_path / "other.pt"))
+    out = run_script("evaluate.py", str(tmp_path / "other.pt"))
+    assert out.returncode == 2 and "not a stage-2 policy file" in out.stderr

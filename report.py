@@ -1,0 +1,224 @@
+"""Report: RESULTS.md and figures from a results folder written by run_all.sh.
+
+    python report.py results            # reads results/<task>_<robot>/{eval_*.json, *_progress.csv}
+
+Writes RESULTS.md (the paper's Table I beside this run's figures, mean +- std over the evaluated
+episodes, success rates, env steps and wall time per stage) and figures/: learning curves per
+task, trunk x-z trajectories rigid vs springs and stage 1 vs stage 2 (paper Fig. 4), linear vs
+MLP ARS (Fig. 6) where both curves exist. Every number comes from the evaluation JSON files.
+"""
+import argparse
+import csv
+import glob
+import json
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+# paper Table I, ARS+DRL: (mean, std)
+PAPER = {
+    ("jump_in_place", "springs"): {"max_height": (1.206, 0.010), "distance": (0.069, 0.015), "landing_force": (799, 189)},
+    ("jump_in_place", "rigid"): {"max_height": (1.045, 0.003), "distance": (0.207, 0.024), "landing_force": (871, 228)},
+    ("jump_forward", "springs"): {"max_height": (1.100, 0.014), "distance": (1.301, 0.073), "landing_force": (796, 211)},
+    ("jump_forward", "rigid"): {"max_height": (0.995, 0.002), "distance": (1.057, 0.019), "landing_force": (800, 369)},
+}
+ORDER = ["jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
+         "pronk_springs", "backflip_springs", "backflip_rigid"]
+
+
+def read_csv(path):
+    if not os.path.isfile(path):
+        return []
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+def fmt(stat, digits=3):
+    return f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
+
+
+def collect(results_dir):
+    """-> {folder name: {"stage1": report or None, "stage2": ..., "progress1": rows, "progress2": rows}}"""
+    out = {}
+    for d in sorted(glob.glob(os.path.join(results_dir, "*"))):
+        if not os.path.isdir(d) or os.path.basename(d) == "figures":
+            continue
+        entry = {}
+        for stage in ("stage1", "stage2"):
+            path = os.path.join(d, f"eval_{stage}.json")
+            entry[stage] = json.load(open(path)) if os.path.isfile(path) else None
+            entry[f"progress_{stage}"] = read_csv(os.path.join(d, f"{stage}_progress.csv"))
+        entry["progress_mlp"] = read_csv(os.path.join(d, "stage1_mlp_progress.csv"))
+        if entry["stage1"] or entry["stage2"] or entry["progress_stage1"]:
+            out[os.path.basename(d)] = entry
+    return out
+
+
+def budget(rows):
+    if not rows:
+        return "-"
+    last = rows[-1]
+    return f"{int(float(last['env_steps'])) / 1e6:.2f} M steps, {float(last['wall_time']) / 60:.1f} min"
+
+
+def time_to_90(rows, key="mean_return", window=5):
+    """First (env steps, minutes) where the running mean of `key` over `window` rows reaches 90 %
+    of its final value (the mean of the last `window` rows). None if no rows."""
+    vals = [float(r[key]) for r in rows if r.get(key) not in (None, "")]
+    if len(vals) < window:
+        return None
+    final = sum(vals[-window:]) / window
+    for i in range(window - 1, len(vals)):
+        if sum(vals[i - window + 1:i + 1]) / window >= 0.9 * final:
+            r = [r for r in rows if r.get(key) not in (None, "")][i]
+            return int(float(r["env_steps"])), float(r["wall_time"]) / 60
+    return None
+
+
+def results_md(data):
+    lines = ["# Results", "",
+             "Measured by `evaluate.py` on the policy files in this folder: mean ± std over "
+             "the evaluated episodes (20 unless stated), with observation noise, on seeds never used in training. "
+             "Paper: Table I, ARS+DRL.", "",
+             "| motion | robot | stage | episodes | max height [m] | distance [m] | landing force [N] | "
+             "success | paper height | paper distance | paper force |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for name in sorted(data, key=lambda n: ORDER.index(n) if n in ORDER else 99):
+        for stage in ("stage1", "stage2"):
+            rep = data[name][stage]
+            if rep is None:
+                continue
+            s = rep["summary"]
+            paper = PAPER.get((rep["task"], rep["robot"]), {})
+            pcol = [f"{paper[k][0]:.3f} ± {paper[k][1]:.3f}" if k in paper else "-" for k in ("max_height", "distance")]
+            pcol.append(f"{paper['landing_force'][0]} ± {paper['landing_force'][1]}" if paper else "-")
+            lines.append(f"| {rep['task']} | {rep['robot']} | {stage[-1]} | {len(rep['episodes'])} | "
+                         f"{fmt(s['max_height'])} | {fmt(s['distance'])} | {fmt(s['landing_force'], 0)} | "
+                         f"{s['success']['mean']:.0%} | {' | '.join(pcol)} |")
+    extra = [n for n in data if n.startswith(("pronk", "backflip"))]
+    if extra:
+        lines += ["", "| motion | stage | jumps | rotation [rad] | success |", "|---|---|---|---|---|"]
+        for name in extra:
+            for stage in ("stage1", "stage2"):
+                rep = data[name][stage]
+                if rep:
+                    s = rep["summary"]
+                    lines.append(f"| {name} | {stage[-1]} | {fmt(s['jumps'], 1)} | {fmt(s['rotation'])} | "
+                                 f"{s['success']['mean']:.0%} |")
+    lines += ["", "Training budget (environment steps, wall time on 2 cores):", "",
+              "| motion | stage 1 | stage 1 reaches 90 % of its final return | stage 2 |", "|---|---|---|---|"]
+    for name in sorted(data, key=lambda n: ORDER.index(n) if n in ORDER else 99):
+        t90 = time_to_90(data[name]["progress_stage1"])
+        t90 = f"{t90[0] / 1e6:.2f} M steps, {t90[1]:.1f} min" if t90 else "-"
+        lines.append(f"| {name} | {budget(data[name]['progress_stage1'])} | {t90} | "
+                     f"{budget(data[name]['progress_stage2'])} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot_learning_curves(data, fig_dir):
+    paths = []
+    for name, entry in data.items():
+        rows1, rows2 = entry["progress_stage1"], entry["progress_stage2"]
+        if not rows1 and not rows2:
+            continue
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
+        if rows1:
+            x = [float(r["env_steps"]) / 1e6 for r in rows1]
+            axes[0].plot(x, [float(r["mean_return"]) for r in rows1], label="mean of perturbations")
+            ev = [(xi, float(r["eval_return"])) for xi, r in zip(x, rows1) if r.get("eval_return")]
+            if ev:
+                axes[0].plot(*zip(*ev), label="unperturbed policy", alpha=0.8)
+            axes[0].set(title=f"{name}: stage 1 (ARS)", xlabel="env steps [M]", ylabel="sparse return")
+            axes[0].legend(fontsize=7)
+        if rows2:
+            x = [float(r["env_steps"]) / 1e6 for r in rows2 if r.get("mean_return")]
+            y = [float(r["mean_return"]) for r in rows2 if r.get("mean_return")]
+            axes[1].plot(x, y)
+            axes[1].set(title="stage 2 (PPO: imitation, then dense)", xlabel="env steps [M]", ylabel="episode return")
+        else:
+            axes[1].axis("off")
+        fig.tight_layout()
+        path = os.path.join(fig_dir, f"learning_{name}.png")
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def plot_trajectories(data, fig_dir):
+    paths = []
+    for task in ("jump_in_place", "jump_forward"):
+        fig, ax = plt.subplots(figsize=(6, 3.2))
+        drawn = False
+        for robot, color in (("springs", "tab:orange"), ("rigid", "tab:blue")):
+            entry = data.get(f"{task}_{robot}")
+            if not entry:
+                continue
+            for stage, style in (("stage1", "--"), ("stage2", "-")):
+                rep = entry[stage]
+                if rep:
+                    traj = rep["episodes"][0]["trajectory"]
+                    ax.plot([r[1] for r in traj], [r[2] for r in traj], style, color=color,
+                            label=f"{robot}, stage {stage[-1]}")
+                    drawn = True
+        if not drawn:
+            plt.close(fig)
+            continue
+        ax.set(title=f"{task}: trunk trajectory (first evaluation episode)", xlabel="x [m]", ylabel="z [m]")
+        ax.legend(fontsize=7)
+        fig.tight_layout()
+        path = os.path.join(fig_dir, f"trajectory_{task}.png")
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def plot_linear_vs_mlp(data, fig_dir):
+    entry = data.get("jump_in_place_springs")
+    if not entry or not entry["progress_mlp"] or not entry["progress_stage1"]:
+        return []
+    fig, ax = plt.subplots(figsize=(6, 3.2))
+    for rows, label in ((entry["progress_stage1"], "linear"), (entry["progress_mlp"], "MLP (64 tanh)")):
+        ax.plot([float(r["env_steps"]) / 1e6 for r in rows], [float(r["mean_return"]) for r in rows], label=label)
+    ax.set(title="ARS on jump in place, springs: policy class (paper Fig. 6)", xlabel="env steps [M]",
+           ylabel="mean perturbation return")
+    ax.legend()
+    fig.tight_layout()
+    path = os.path.join(fig_dir, "ars_linear_vs_mlp.png")
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return [path]
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description="Write RESULTS.md and figures from a results folder.")
+    parser.add_argument("results_dir")
+    args = parser.parse_args(argv)
+    if not os.path.isdir(args.results_dir):
+        print(f"report.py: error: {args.results_dir} is not a folder", file=sys.stderr)
+        sys.exit(2)
+    data = collect(args.results_dir)
+    if not data:
+        print(f"report.py: error: no evaluation files (*/eval_stage*.json) in {args.results_dir}", file=sys.stderr)
+        sys.exit(2)
+    fig_dir = os.path.join(args.results_dir, "figures")
+    os.makedirs(fig_dir, exist_ok=True)
+    figs = plot_learning_curves(data, fig_dir) + plot_trajectories(data, fig_dir) + plot_linear_vs_mlp(data, fig_dir)
+    figs += sorted(glob.glob(os.path.join(fig_dir, "*.gif"))) + sorted(glob.glob(os.path.join(fig_dir, "*_strip.png")))
+    md = results_md(data)
+    if figs:
+        md += "\n## Figures\n\n" + "\n".join(f"![{os.path.basename(p)}](figures/{os.path.basename(p)})" for p in figs) + "\n"
+    tmp = os.path.join(args.results_dir, "RESULTS.md.tmp")
+    with open(tmp, "w") as f:
+        f.write(md)
+    os.replace(tmp, os.path.join(args.results_dir, "RESULTS.md"))
+    print(f"wrote {args.results_dir}/RESULTS.md and {len(figs)} figures")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,120 @@
+#!/usr/bin/env bash
+# The lab notebook: every training and evaluation command of this repository, in order.
+#
+#   bash run_all.sh                      # the full chain (hours on a 2-core machine)
+#   SMOKE=1 bash run_all.sh              # the same chain with tiny budgets (a few minutes)
+#   RESULTS_DIR=results bash run_all.sh  # write the final policies over the committed results/
+#   STAGES="stage1" bash run_all.sh      # only some sections: stage1 stage2 eval report
+#
+# Training runs go to $RUN (runs/<date>/ by default); the final policy files and evaluation
+# reports are copied to $RESULTS_DIR ($RUN/results by default, never the committed results/
+# unless asked). A section that finds its output already there skips it, so a killed chain is
+# continued by running the same command again with the same RUN.
+set -euo pipefail
+cd "$(dirname "$0")"
+
+SMOKE=${SMOKE:-0}
+RUN=${RUN:-runs/$(date +%Y%m%d_%H%M%S)}
+RESULTS_DIR=${RESULTS_DIR:-$RUN/results}
+STAGES=${STAGES:-"stage1 stage2 eval report"}
+EVAL_EPISODES=20
+EVAL_SEED=1000  # evaluation seeds 1000..1019: never used in training
+if [ "$SMOKE" = "1" ]; then EVAL_EPISODES=1; fi
+mkdir -p "$RUN" "$RESULTS_DIR"
+
+# budget N: N environment steps, or a token budget with SMOKE=1
+budget() { if [ "$SMOKE" = "1" ]; then echo "${2:-600}"; else echo "$1"; fi; }
+# run CMD...: print it, run it, print how long it took
+run() {
+  echo "+ $*"
+  local t0=$SECONDS
+  "$@"
+  echo "  took $((SECONDS - t0)) s"
+}
+want() { [[ " $STAGES " == *" $1 "* ]]; }
+overwrite() { if [ "$SMOKE" = "1" ]; then echo "--overwrite"; fi; }
+
+# --- stage 1: ARS from the sparse reward (ars.py) -----------------------------------------------
+# 16 directions, top 8: the reference's quick probe, more sample-efficient here than 40 / 30.
+stage1() {  # stage1 TASK ROBOT STEPS [extra flags]
+  local task=$1 robot=$2 steps=$3; shift 3
+  local dir="$RUN/${task}_${robot}/stage1"
+  if [ -f "$RESULTS_DIR/${task}_${robot}/stage1.npz" ] && [ "$SMOKE" != "1" ]; then
+    echo "= $RESULTS_DIR/${task}_${robot}/stage1.npz exists, skipping"; return; fi
+  local resume=""; if [ -f "$dir/checkpoint.npz" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
+  run python ars.py --task "$task" --robot "$robot" --seed 1 --workers 2 --max-env-steps "$(budget "$steps")" \
+    --run-dir "$dir" $resume $(overwrite) "$@"
+  mkdir -p "$RESULTS_DIR/${task}_${robot}"
+  cp "$dir/policy.npz" "$RESULTS_DIR/${task}_${robot}/stage1.npz"
+  cp "$dir/progress.csv" "$RESULTS_DIR/${task}_${robot}/stage1_progress.csv"
+}
+
+if want stage1; then
+  # jump in place, springs: max height ~0.9-1.0 m, ~20 min
+  stage1 jump_in_place springs 3000000 --n-directions 16 --n-top 8
+  # jump in place, rigid: ~20 min
+  stage1 jump_in_place rigid 3000000 --n-directions 16 --n-top 8
+  # jump forward, springs: ~20 min
+  stage1 jump_forward springs 3000000 --n-directions 16 --n-top 8
+  # jump forward, rigid: ~20 min
+  stage1 jump_forward rigid 3000000 --n-directions 16 --n-top 8
+fi
+
+# --- stage 1, policy class: linear vs MLP on jump in place, springs (paper Fig. 6) ----------------
+if want stage1; then
+  mlp_dir="$RUN/jump_in_place_springs/stage1_mlp"
+  if [ ! -f "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv" ] || [ "$SMOKE" = "1" ]; then
+    # the same search over a 64-tanh hidden layer: ~7 min for 1 M steps
+    run python ars.py --task jump_in_place --robot springs --policy mlp --seed 1 --workers 2 \
+      --max-env-steps "$(budget 1000000)" --n-directions 16 --n-top 8 --run-dir "$mlp_dir" $(overwrite)
+    cp "$mlp_dir/progress.csv" "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv"
+  fi
+fi
+
+# --- stage 2: PPO warm-started from the stage-1 file (ppo.py) --------------------------------------
+stage2() {  # stage2 TASK ROBOT IMITATION_STEPS FINETUNE_STEPS [extra flags]
+  local task=$1 robot=$2 imit=$3 fine=$4; shift 4
+  local dir="$RUN/${task}_${robot}/stage2"
+  if [ -f "$RESULTS_DIR/${task}_${robot}/stage2.pt" ] && [ "$SMOKE" != "1" ]; then
+    echo "= $RESULTS_DIR/${task}_${robot}/stage2.pt exists, skipping"; return; fi
+  local resume=""; if [ -f "$dir/checkpoint.pt" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
+  run python ppo.py --task "$task" --robot "$robot" --init "$RESULTS_DIR/${task}_${robot}/stage1.npz" --seed 1 \
+    --workers 2 --imitation-steps "$(budget "$imit" 4096)" --finetune-steps "$(budget "$fine" 4096)" \
+    --run-dir "$dir" $resume $(overwrite) "$@"
+  cp "$dir/policy.pt" "$RESULTS_DIR/${task}_${robot}/stage2.pt"
+  cp "$dir/progress.csv" "$RESULTS_DIR/${task}_${robot}/stage2_progress.csv"
+}
+
+if want stage2; then
+  # each: imitation up to 1 M steps, then 2 M steps of the dense reward, ~25-30 min
+  stage2 jump_in_place springs 1000000 2000000
+  stage2 jump_in_place rigid 1000000 2000000
+  stage2 jump_forward springs 1000000 2000000
+  stage2 jump_forward rigid 1000000 2000000
+fi
+
+# --- evaluation: 20 noisy episodes on unseen seeds (evaluate.py) ----------------------------------
+if want eval; then
+  for f in "$RESULTS_DIR"/*/stage1.npz "$RESULTS_DIR"/*/stage2.pt; do
+    [ -f "$f" ] || continue
+    name=$(basename "$f"); name=${name%.*}
+    run python evaluate.py "$f" --episodes "$EVAL_EPISODES" --seed "$EVAL_SEED" --json "$(dirname "$f")/eval_${name}.json"
+  done
+fi
+# --- report: RESULTS.md, figures, a GIF and a snapshot strip per motion (report.py, evaluate.py) -----
+if want report; then
+  for d in "$RESULTS_DIR"/*/; do
+    name=$(basename "$d")
+    [ "$name" = "figures" ] && continue
+    for f in "$d/stage2.pt" "$d/stage1.npz"; do  # the best stage there is
+      if [ -f "$f" ]; then
+        mkdir -p "$RESULTS_DIR/figures"
+        run python evaluate.py "$f" --seed "$EVAL_SEED" --gif "$RESULTS_DIR/figures/${name}.gif" \
+          --strip "$RESULTS_DIR/figures/${name}_strip.png"
+        break
+      fi
+    done
+  done
+  run python report.py "$RESULTS_DIR"
+fi
+echo "done: $RESULTS_DIR"
