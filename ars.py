@@ -20,7 +20,8 @@ theta (W, b) or (W1, b1, W2, b2) for --policy mlp, mu / sigma obs_mean / obs_std
 
 A run folder runs/<task>_<robot>_stage1_<policy>_seed<seed>/ holds config.json, progress.csv,
 checkpoint.npz (for --resume) and policy.npz (W, b, normaliser, config: what evaluate.py and
-ppo.py load). Each episode is seeded from (seed, iteration, direction, sign), so a run is
+ppo.py load): the best of the iterates scored every select_every iterations on select_episodes
+fixed-seed episodes. Each episode is seeded from (seed, iteration, direction, sign), so a run is
 deterministic for a given seed whatever the number of workers. On two cores a jump task takes
 about 15-25 minutes for 2-3 M environment steps.
 """
@@ -57,6 +58,8 @@ class Config:
     max_env_steps: int = 5_000_000  # training budget in environment (policy) steps
     workers: int = 0  # rollout processes; 0 = number of cores
     eval_episodes: int = 2  # episodes of the unperturbed policy per iteration (logged only)
+    select_every: int = 10  # every this many iterations, score the policy on select_episodes ...
+    select_episodes: int = 8  # ... fixed-seed episodes; policy.npz keeps the best scored so far
     obs_noise: bool = True  # white observation noise (reference sec. 3), training and evaluation
     out: str = "runs"  # parent folder of the run folder
     run_dir: str = ""  # run folder; empty = <out>/<task>_<robot>_stage1_<policy>_seed<seed>
@@ -85,6 +88,8 @@ def validate(cfg):
         raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
     if cfg.eval_episodes < 0:
         raise ValueError(f"--eval-episodes must be zero or positive, got {cfg.eval_episodes}")
+    if cfg.select_every <= 0 or cfg.select_episodes <= 0:
+        raise ValueError("--select-every and --select-episodes must be positive")
     if cfg.n_top > cfg.n_directions:
         raise ValueError(f"--n-top ({cfg.n_top}) cannot exceed --n-directions ({cfg.n_directions})")
     if cfg.resume and cfg.overwrite:
@@ -269,7 +274,7 @@ class WorkerPool:
 
 # --- files --------------------------------------------------------------------------------------------
 PROGRESS_FIELDS = ["iteration", "env_steps", "wall_time", "mean_return", "max_return", "eval_return",
-                   "max_height", "distance", "success"]
+                   "max_height", "distance", "success", "select_return", "select_success"]
 
 
 def save_npz_atomic(path, **arrays):
@@ -285,10 +290,11 @@ def write_json_atomic(path, obj):
     os.replace(tmp, path)
 
 
-def save_checkpoint(path, theta, norm, iteration, env_steps, wall_time):
+def save_checkpoint(path, theta, norm, iteration, env_steps, wall_time, best_score, best_iteration):
     save_npz_atomic(path, theta=theta, norm_n=np.array(norm.n), norm_mean=norm.mean, norm_m2=norm.m2,
                     iteration=np.array(iteration), env_steps=np.array(env_steps),
-                    wall_time=np.array(wall_time))
+                    wall_time=np.array(wall_time), best_score=np.array(best_score),
+                    best_iteration=np.array(best_iteration))
 
 
 def load_checkpoint(path, theta_size):
@@ -349,6 +355,7 @@ def train(cfg):
     theta = initial_theta(cfg.policy, rng)
     norm = Normalizer(OBS_DIM)
     iteration, env_steps, wall_offset = 0, 0, 0.0
+    best_score, best_iteration = -np.inf, 0
     ckpt_path = os.path.join(run_dir, "checkpoint.npz")
     progress_path = os.path.join(run_dir, "progress.csv")
     if cfg.resume:
@@ -356,6 +363,7 @@ def train(cfg):
         theta = ck["theta"]
         norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"], ck["norm_m2"]
         iteration, env_steps, wall_offset = int(ck["iteration"]), int(ck["env_steps"]), float(ck["wall_time"])
+        best_score, best_iteration = float(ck["best_score"]), int(ck["best_iteration"])
         # keep only the progress rows the checkpoint covers
         with open(progress_path) as f:
             # a kill during an append can leave a partial last line: keep whole rows only
@@ -412,20 +420,33 @@ def train(cfg):
                            max_height=float(np.mean([r["metrics"]["max_height"] for r in eval_res])),
                            distance=float(np.mean([r["metrics"]["distance"] for r in eval_res])),
                            success=float(np.mean([r["metrics"]["success"] for r in eval_res])))
+            # not in the paper: keep the best of the scored iterates, not the last one. ARS scores each
+            # direction on one noisy episode, and the last iterate can sit on the edge of a failure
+            # (a knee touching the ground in 40 % of noise seeds, measured); the same fixed seeds
+            # for every candidate make the scores comparable.
+            last = env_steps >= cfg.max_env_steps
+            if iteration % cfg.select_every == 0 or last:
+                params = policy_params(theta, cfg.policy, norm.mean, norm.std)
+                sel = pool.run([(params, episode_seed(cfg.seed + 20_000, 0, e)) for e in range(cfg.select_episodes)])
+                row["select_return"] = float(np.mean([r["return"] for r in sel]))
+                row["select_success"] = float(np.mean([r["metrics"]["success"] for r in sel]))
+                if row["select_return"] > best_score:
+                    best_score, best_iteration = row["select_return"], iteration
+                    go1_env.save_stage1(os.path.join(run_dir, "policy.npz"), params, cfg.task, cfg.robot,
+                                        config | {"selected_iteration": iteration, "selected_score": best_score})
             with open(progress_path, "a", newline="") as f:
                 csv.DictWriter(f, PROGRESS_FIELDS).writerow(row)
-            save_checkpoint(ckpt_path, theta, norm, iteration, env_steps, wall)
-            go1_env.save_stage1(os.path.join(run_dir, "policy.npz"),
-                                policy_params(theta, cfg.policy, norm.mean, norm.std),
-                                cfg.task, cfg.robot, config)
+            save_checkpoint(ckpt_path, theta, norm, iteration, env_steps, wall, best_score, best_iteration)
             eta = wall / max(env_steps, 1) * max(cfg.max_env_steps - env_steps, 0)
             ev = (f" | eval {row['eval_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
                   f"ok {row['success']:.0%}") if eval_res else ""
+            sel = f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_iteration})" \
+                if "select_return" in row else ""
             print(f"it {iteration:4d} | steps {env_steps:9d} | R mean {row['mean_return']:.3f} "
-                  f"max {row['max_return']:.3f}{ev} | {wall / 60:5.1f} min, ETA {eta / 60:5.1f} min", flush=True)
+                  f"max {row['max_return']:.3f}{ev}{sel} | {wall / 60:5.1f} min, ETA {eta / 60:5.1f} min", flush=True)
     finally:
         pool.close()
-    print(f"done: {run_dir}/policy.npz", flush=True)
+    print(f"done: {run_dir}/policy.npz (iteration {best_iteration}, score {best_score:.3f})", flush=True)
     return run_dir
 
 

@@ -26,7 +26,8 @@ Episode metrics, measured every physics step (1 kHz), returned in info["metrics"
                    touchdown [m]; for the pronk the total forward travel of the episode
     landing_force  peak over the episode of total foot normal force / feet in contact [N] (f)
     rotation       total unwrapped pitch change [rad] (a back-flip gives about -2 pi)
-    jumps          number of flights with all four feet off the ground for >= 50 ms
+    jumps          number of flights with all four feet off the ground for >= 50 ms in which
+                   the trunk rose at least 2 cm (a fast crouch also lifts the feet)
     success        no early termination and upright (trunk z . world z > 0.85) at the end
     apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
 
@@ -116,6 +117,9 @@ CALF_RANGE = {True: (-2.5, -0.95), False: (-2.12, -0.95)}  # springs let the rob
 MIN_HEIGHT = 0.10  # [m]
 MIN_UPRIGHT = 0.85  # trunk z-axis . world z
 MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
+# not in the definition: a jump's trunk must also rise, because a fast crouch lifts all
+# four feet for more than 50 ms while the trunk falls, and would count (and set "distance")
+MIN_FLIGHT_RISE = 0.02  # [m]
 
 
 @dataclass(frozen=True)
@@ -367,11 +371,13 @@ class Go1Env:
                 self.m_landing_force = f
         if not self.in_flight and self.n_contact == 0:
             self.in_flight, self.flight_start_t, self.flight_start_x, self.flight_apex = True, t_phys, x, z
+            self.flight_start_z = z
         elif self.in_flight:
             self.flight_apex = max(self.flight_apex, z)
             if self.n_contact > 0:
                 self.in_flight = False
-                if t_phys - self.flight_start_t >= MIN_FLIGHT_TIME - 1e-9:
+                if (t_phys - self.flight_start_t >= MIN_FLIGHT_TIME - 1e-9
+                        and self.flight_apex >= self.flight_start_z + MIN_FLIGHT_RISE):
                     if not self.jump_distances:
                         self.first_distance = x - self.flight_start_x
                     self.apex_heights.append(self.flight_apex)

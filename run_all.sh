@@ -64,9 +64,9 @@ fi
 if want stage1; then
   mlp_dir="$RUN/jump_in_place_springs/stage1_mlp"
   if [ ! -f "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv" ] || [ "$SMOKE" = "1" ]; then
-    # the same search over a 64-tanh hidden layer: ~7 min for 1 M steps
+    # the same search over a 64-tanh hidden layer: ~4 min for 0.6 M steps
     run python ars.py --task jump_in_place --robot springs --policy mlp --seed 1 --workers 2 \
-      --max-env-steps "$(budget 1000000)" --n-directions 16 --n-top 8 --run-dir "$mlp_dir" $(overwrite)
+      --max-env-steps "$(budget 600000)" --n-directions 16 --n-top 8 --run-dir "$mlp_dir" $(overwrite)
     cp "$mlp_dir/progress.csv" "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv"
   fi
 fi

@@ -447,9 +447,8 @@ def test_ars_end_to_end_and_resume(tmp_path):
     rows_b = _progress(b)
     keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return"]
     assert [[r[k] for k in keys] for r in rows_b] == [[r[k] for k in keys] for r in rows]
-    pa, _ = go1_env.load_stage1(str(a / "policy.npz"))
-    pb, _ = go1_env.load_stage1(str(b / "policy.npz"))
-    assert np.array_equal(pa["W"], pb["W"]) and np.array_equal(pa["obs_mean"], pb["obs_mean"])
+    ca, cb = np.load(a / "checkpoint.npz"), np.load(b / "checkpoint.npz")
+    assert np.array_equal(ca["theta"], cb["theta"]) and np.array_equal(ca["norm_mean"], cb["norm_mean"])
 
 
 @pytest.mark.parametrize("flags, message", [
