@@ -320,6 +320,7 @@ class Go1Env:
         self.m_max_drift = 0.0
         self.m_max_forward = 0.0
         self.m_max_abs_pitch = abs(self.pitch)
+        self.m_max_back_pitch = 0.0
         self.m_landing_force = 0.0
         self.in_flight = False
         self.flight_start_t = 0.0
@@ -360,9 +361,11 @@ class Go1Env:
             self.m_max_forward = dx
         if abs(dx) > self.m_max_drift:
             self.m_max_drift = abs(dx)
-        dpitch = abs(self.pitch_unwrapped - self.pitch0)
-        if dpitch > self.m_max_abs_pitch:
-            self.m_max_abs_pitch = dpitch
+        dpitch = self.pitch_unwrapped - self.pitch0
+        if abs(dpitch) > self.m_max_abs_pitch:
+            self.m_max_abs_pitch = abs(dpitch)
+        if -dpitch > self.m_max_back_pitch:  # nose up is negative pitch
+            self.m_max_back_pitch = -dpitch
         forces = self._contacts()
         if self.n_contact:
             f = sum(forces) / self.n_contact
@@ -469,8 +472,10 @@ class Go1Env:
         if self.reward_stage == 1:
             if not done:
                 return 0.0, {}
-            return rewards.stage1_reward(self.task_name, self.m_max_z - self.z0, self.m_max_abs_pitch,
-                                         self.m_max_drift, self.m_max_forward, early)
+            return rewards.stage1_reward(
+                self.task_name, self.m_max_z - self.z0, self.m_max_abs_pitch, self.m_max_drift, self.m_max_forward,
+                early, apex_rises=[h - self.z0 for h in self.apex_heights], jump_distances=self.jump_distances,
+                t_n=self.t / self.max_steps, max_z=self.m_max_z, back_pitch=self.m_max_back_pitch)
         if self.task_name not in rewards.STAGE2:
             return 0.0, {}
         tau6 = symmetric(self._tau)

@@ -32,6 +32,23 @@ STAGE1 = {
     ),
 }
 
+# --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) -----------
+STAGE1.update({
+    "pronk": dict(
+        # p_sj = w_h h_n + w_d d_n per jump: the authors' 0.3 min(apex, 0.45)/0.45 + 0.7 min(d, 0.6)/0.6
+        w_h=0.3, h_max=0.45, w_d=0.7, d_max=0.6,
+        good=0.7,  # a jump with p_sj >= good counts in c_j (authors)
+        # chosen here (the paper gives no values): weights of r_avg and of the total
+        a_theta=0.3, b_theta=0.0225, w_t=0.5, w_s=0.5, k=0.5,
+        w_avg=1.0, w_max=0.5, w_c=0.1, b=0.2,
+    ),
+    "backflip": dict(
+        # authors: h = clip(max z - 0.3, 0, 0.4) / 0.4, theta_n = max backward pitch / (2 pi),
+        # R = 0.4 theta_n + 0.4 h + h theta_n + 0.2 without early termination
+        z_ref=0.3, h_max=0.4, w_h=0.4, w_theta=0.4, w_h_theta=1.0, b=0.2,
+    ),
+})
+
 # --- Table V: stage-2 (PPO) constants --------------------------------------------------------
 STAGE2 = {
     "jump_in_place": dict(
@@ -91,8 +108,48 @@ def r_bonus_jf(h_n, d_n, early, c):
     return -(c["q"] + c["m"] * (h_n + d_n)) if early else c["b"] * (h_n + d_n)
 
 
-def stage1_reward(task, rise, theta_bar, drift, forward, early):
+def p_single_jump(apex_rise, distance, c):
+    """p_sj = w_h h_n + w_d d_n for one jump (Appendix B-1)."""
+    return c["w_h"] * normalise(apex_rise, c["h_max"]) + c["w_d"] * normalise(distance, c["d_max"])
+
+
+def jump_entropy(p):
+    """S(p_j): entropy of the jump performances normalised to sum 1, divided by log n so that it
+    lies in [0, 1] (1 = every jump alike). 0 for fewer than two jumps or all-zero jumps."""
+    p = np.asarray(p, dtype=float)
+    if p.size < 2 or p.sum() <= 0.0:
+        return 0.0
+    q = p / p.sum()
+    q = q[q > 0]
+    return float(-(q * np.log(q)).sum() / math.log(p.size))
+
+
+def stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c):
+    """1r_pronk = w_avg r_avg + w_max p_max + w_c c_j + b, with
+    r_avg = p_avg [g_theta(theta_bar) + w_t t_n + w_s S(p_j) + k] (Appendix B-1)."""
+    p = [p_single_jump(h, d, c) for h, d in zip(apex_rises, jump_distances)]
+    p_avg = float(np.mean(p)) if p else 0.0
+    r_avg = p_avg * (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + c["w_t"] * t_n
+                     + c["w_s"] * jump_entropy(p) + c["k"])
+    terms = {"r_avg": c["w_avg"] * r_avg, "r_max": c["w_max"] * (max(p) if p else 0.0),
+             "r_count": c["w_c"] * sum(pi >= c["good"] for pi in p), "r_bonus": 0.0 if early else c["b"]}
+    return terms
+
+
+def stage1_reward_backflip(max_z, back_pitch, early, c):
+    """1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h."""
+    h = normalise(max_z - c["z_ref"], c["h_max"])
+    theta_n = normalise(back_pitch, 2 * math.pi)
+    return {"r_h": c["w_h"] * h, "r_theta": c["w_theta"] * theta_n, "r_h_theta": c["w_h_theta"] * h * theta_n,
+            "r_bonus": 0.0 if early else c["b"]}
+
+
+def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
+                  max_z=0.0, back_pitch=0.0):
     """Sparse stage-1 reward at the episode's end: (total, terms).
+
+    Pronk and back-flip also read: apex_rises, jump_distances (per counted jump [m]), t_n (episode
+    time / time limit), max_z [m] and back_pitch (largest backward rotation [rad]).
 
     rise      largest rise of the trunk over its start height [m] (h_bar)
     theta_bar largest |pitch| over the episode [rad]
@@ -100,8 +157,10 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early):
     forward   largest forward travel of the trunk [m] (jump forward's d_bar)
     early     True if the episode ended by early termination
     """
+    if task not in STAGE1:
+        raise ValueError(f"no stage-1 reward for task {task!r}; known: {sorted(STAGE1)}")
     c = STAGE1[task]
-    h_n = normalise(rise, c["h_max"])
+    h_n = normalise(rise, c.get("h_max", 1.0))
     if task == "jump_in_place":
         # not in the paper: the drift enters the kernel in metres, as the authors' code did,
         # because Table IV gives no d_max for jumping in place.
@@ -109,6 +168,10 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early):
     elif task == "jump_forward":
         d_n = normalise(forward, c["d_max"])
         terms = {"r_end": r_end_jf(h_n, theta_bar, d_n, c), "r_bonus": r_bonus_jf(h_n, d_n, early, c)}
+    elif task == "pronk":
+        terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
+    elif task == "backflip":
+        terms = stage1_reward_backflip(max_z, back_pitch, early, c)
     else:
         raise ValueError(f"no stage-1 reward for task {task!r}; known: {sorted(STAGE1)}")
     return sum(terms.values()), terms

@@ -775,3 +775,44 @@ def test_truncated_policy_files(tmp_path):
     torch.save({"something": 1}, str(tmp_path / "other.pt"))
     out = run_script("evaluate.py", str(tmp_path / "other.pt"))
     assert out.returncode == 2 and "not a stage-2 policy file" in out.stderr
+
+
+# --- pronk and back-flip rewards (Appendix B) ------------------------------------------------------
+def test_pronk_single_jump_and_entropy():
+    c = rewards.STAGE1["pronk"]
+    assert rewards.p_single_jump(0.45, 0.6, c) == pytest.approx(1.0)
+    assert rewards.p_single_jump(0.225, 0.3, c) == pytest.approx(0.3 * 0.5 + 0.7 * 0.5)
+    assert rewards.p_single_jump(0.9, 2.0, c) == pytest.approx(1.0)  # capped
+    assert rewards.jump_entropy([0.5, 0.5, 0.5, 0.5]) == pytest.approx(1.0)  # equal jumps: maximal
+    unequal = rewards.jump_entropy([0.9, 0.1])
+    q = np.array([0.9, 0.1])
+    assert unequal == pytest.approx(-(q * np.log(q)).sum() / math.log(2))
+    assert unequal < 1.0
+    assert rewards.jump_entropy([0.7]) == 0.0 and rewards.jump_entropy([]) == 0.0
+
+
+def test_pronk_stage1_by_hand():
+    c = rewards.STAGE1["pronk"]
+    rises, dists = [0.45, 0.225], [0.6, 0.3]
+    p = [1.0, 0.5]
+    S = -(np.array([2 / 3, 1 / 3]) * np.log([2 / 3, 1 / 3])).sum() / math.log(2)
+    total, terms = rewards.stage1_reward("pronk", 0.45, 0.1, 0.0, 0.9, early=False, apex_rises=rises,
+                                         jump_distances=dists, t_n=1.0)
+    r_avg = 0.75 * (0.3 * math.exp(-0.01 / 0.0225) + 0.5 * 1.0 + 0.5 * S + 0.5)
+    assert terms["r_avg"] == pytest.approx(1.0 * r_avg)
+    assert terms["r_max"] == pytest.approx(0.5 * 1.0)
+    assert terms["r_count"] == pytest.approx(0.1 * 1)  # only the first jump is >= 0.7
+    assert terms["r_bonus"] == pytest.approx(0.2)
+    assert total == pytest.approx(sum(terms.values()))
+
+
+def test_backflip_stage1_by_hand():
+    total, terms = rewards.stage1_reward("backflip", 0.2, 0.0, 0.0, 0.0, early=True, max_z=0.5,
+                                         back_pitch=math.pi)
+    h, th = 0.5, 0.5
+    assert terms["r_h"] == pytest.approx(0.4 * h) and terms["r_theta"] == pytest.approx(0.4 * th)
+    assert terms["r_h_theta"] == pytest.approx(h * th) and terms["r_bonus"] == 0.0
+    _, terms = rewards.stage1_reward("backflip", 0.2, 0.0, 0.0, 0.0, early=False, max_z=0.9,
+                                     back_pitch=7.0)
+    assert terms["r_h"] == pytest.approx(0.4) and terms["r_theta"] == pytest.approx(0.4)
+    assert terms["r_bonus"] == pytest.approx(0.2)
