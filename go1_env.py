@@ -315,6 +315,8 @@ class Go1Env:
         self._q = np.array([s[0] for s in states])
         self._qd = np.array([s[1] for s in states])
         self._prev_tau6 = None
+        self._jumps_rewarded = 0
+        self._step_energy = 0.0
         # episode trackers (1 kHz)
         self.m_max_z = pos[2]
         self.m_max_drift = 0.0
@@ -403,10 +405,14 @@ class Go1Env:
         else:
             q_ref, kp, kd = self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist(), self.kp, self.kd
         self._step_force = 0.0
+        energy = 0.0
         t0 = self.t * POLICY_DT
         for i in range(ACTION_REPEAT):
             tau = self._physics_step(q_ref, kp, kd)
             self._track(t0 + (i + 1) * PHYSICS_DT)
+            if self.reward_stage == 2:
+                energy += sum(abs(t * v) for t, v in zip(tau, self._qd)) * PHYSICS_DT  # [J]
+        self._step_energy = energy
         self.t += 1
         self._tau = tau
 
@@ -481,9 +487,15 @@ class Go1Env:
         tau6 = symmetric(self._tau)
         delta = np.zeros(6) if self._prev_tau6 is None else tau6 - self._prev_tau6
         self._prev_tau6 = tau6
+        landed = None
+        if len(self.apex_heights) > self._jumps_rewarded:  # a jump landed during this step
+            self._jumps_rewarded = len(self.apex_heights)
+            landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
         return rewards.stage2_reward(
             self.task_name, self.z, self._step_force, abs(self.x - self.x0), self.x - self.x0, delta,
-            self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, self.m_max_forward)
+            self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, self.m_max_forward,
+            energy=self._step_energy, landed_jumps=landed, back_pitch=-(self.pitch_unwrapped - self.pitch0),
+            max_back_pitch=self.m_max_back_pitch)
 
     def episode_metrics(self, terminated=None):
         """The episode's metrics so far (see the module docstring)."""

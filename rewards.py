@@ -70,6 +70,22 @@ STAGE2 = {
 }
 
 
+STAGE2.update({
+    "pronk": dict(
+        a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)
+        a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
+        a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
+        w_j=0.05, l_j=0.5, good=0.5,  # r_j per landed jump with p_sj >= good (chosen here)
+        **{k: STAGE1["pronk"][k] for k in ("w_h", "w_d")}, jump_h_max=0.45, jump_d_max=0.6,
+    ),
+    "backflip": dict(
+        a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
+        a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
+        w_bonus=1.0,  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
+    ),
+})
+
+
 # --- shared helpers ---------------------------------------------------------------------------
 def kernel(x, a, b):
     """g(x) = a exp(-b |x|), Eq. (exper_kernel)."""
@@ -218,18 +234,52 @@ def r_bonus2_jf(h_bar, d_bar, early, c):
     return 0.0 if early else c["b"] * (h_bar + d_bar)
 
 
-def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar):
+def r_p(energy, c):
+    """g_p(E): little motor energy [J] per step (Appendix B-1)."""
+    return kernel(energy, c["a_p"], c["b_p"])
+
+
+def r_j(p_jumps, c):
+    """w_j p_avg [g_s(S(p_j)) + l_j], paid when a jump lands; w_j = 0 if that jump is below `good`.
+    g_s here rewards evenly sized jumps: a_s-free form S itself, S in [0, 1]."""
+    if not p_jumps or p_jumps[-1] < c["good"]:
+        return 0.0
+    return c["w_j"] * float(np.mean(p_jumps)) * (jump_entropy(p_jumps) + c["l_j"])
+
+
+def r_theta_backflip(back_pitch, c):
+    """a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1) (Appendix B-2)."""
+    return c["a_theta"] * normalise(back_pitch, 2 * math.pi)
+
+
+def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
+                  landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0):
     """Dense stage-2 reward of one policy step: (total, terms), Eq. (2r).
 
     h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal
     distance from the start; forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
     done: this is the last step; early: it ended by early termination; h_bar, d_bar: the episode's
-    largest height [m] and forward travel [m] so far.
+    largest height [m] and forward travel [m] so far. Pronk: energy [J] of the step and, on the
+    step a jump lands, landed_jumps = [(apex rise, distance), ...] of the episode so far.
+    Back-flip: back_pitch, max_back_pitch [rad] backward rotation now and its largest so far.
     """
     if task not in STAGE2:
         raise ValueError(f"no stage-2 reward for task {task!r}; known: {sorted(STAGE2)}")
     c = STAGE2[task]
-    terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c), "r_theta": r_theta(theta, c)}
+    terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c)}
+    if task == "backflip":  # no r_d; pitch rewarded, not penalised
+        terms["r_theta"] = r_theta_backflip(back_pitch, c)
+        theta_n = normalise(max_back_pitch, 2 * math.pi)
+        terms["r_bonus"] = (0.0 if early else c["w_bonus"] * h_bar * theta_n) if done else 0.0
+        return sum(terms.values()), terms
+    terms["r_theta"] = r_theta(theta, c)
+    if task == "pronk":
+        p = [] if landed_jumps is None else [
+            c["w_h"] * normalise(hh, c["jump_h_max"]) + c["w_d"] * normalise(dd, c["jump_d_max"])
+            for hh, dd in landed_jumps]
+        terms["r_p"] = r_p(energy, c)
+        terms["r_j"] = r_j(p, c) if landed_jumps is not None else 0.0
+        return sum(terms.values()), terms
     if task == "jump_in_place":
         terms["r_d"] = r_d_jip(drift, c)
         terms["r_bonus"] = r_bonus2_jip(h_bar, early, c) if done else 0.0

@@ -816,3 +816,30 @@ def test_backflip_stage1_by_hand():
                                      back_pitch=7.0)
     assert terms["r_h"] == pytest.approx(0.4) and terms["r_theta"] == pytest.approx(0.4)
     assert terms["r_bonus"] == pytest.approx(0.2)
+
+
+def test_pronk_and_backflip_stage2_terms_by_hand():
+    c = rewards.STAGE2["pronk"]
+    assert rewards.r_p(10.0, c) == pytest.approx(2e-3 * math.exp(-0.5))
+    p = [0.8, 0.8]
+    assert rewards.r_j(p, c) == pytest.approx(0.05 * 0.8 * (1.0 + 0.5))
+    assert rewards.r_j([0.8, 0.3], c) == 0.0  # the landed jump is below the threshold
+    total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
+                                         energy=0.0, landed_jumps=[(0.45, 0.6)])
+    assert terms["r_j"] == pytest.approx(0.05 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms
+    cb = rewards.STAGE2["backflip"]
+    total, terms = rewards.stage2_reward("backflip", 0.6, 0.0, 0.0, 0.0, np.zeros(6), -math.pi, True, False,
+                                         1.0, 0.0, back_pitch=math.pi, max_back_pitch=2 * math.pi)
+    assert terms["r_theta"] == pytest.approx(1e-2 * 0.5)
+    assert terms["r_bonus"] == pytest.approx(1.0 * 1.0 * 1.0)
+    assert "r_d" not in terms
+
+
+def test_stage2_env_rewards_for_all_tasks():
+    for task in ("pronk", "backflip"):
+        env = Go1Env(task, obs_noise=False, reward_stage=2, flight_flag=True)
+        env.reset()
+        for k in range(20):
+            _, r, te, tr, info = env.step(np.sin(0.3 * k) * np.ones(6))
+            assert math.isfinite(r) and r == pytest.approx(sum(info["terms"].values()))
+        env.close()
