@@ -61,6 +61,8 @@ class Config:
     select_every: int = 10  # every this many iterations, score the policy on select_episodes ...
     select_episodes: int = 8  # ... fixed-seed episodes; policy.npz keeps the best scored so far
     obs_noise: bool = True  # white observation noise (reference sec. 3), training and evaluation
+    randomize: bool = False  # domain randomisation (Table II) in every episode, training and scoring
+    rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
     out: str = "runs"  # parent folder of the run folder
     run_dir: str = ""  # run folder; empty = <out>/<task>_<robot>_stage1_<policy>_seed<seed>
     resume: bool = False  # continue from the run folder's checkpoint
@@ -92,6 +94,8 @@ def validate(cfg):
         raise ValueError("--select-every and --select-episodes must be positive")
     if cfg.n_top > cfg.n_directions:
         raise ValueError(f"--n-top ({cfg.n_top}) cannot exceed --n-directions ({cfg.n_directions})")
+    if not 0.0 <= cfg.rand_level <= 1.0:
+        raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -197,10 +201,11 @@ def rollout(env, params, seed):
                     "metrics": info["metrics"]}
 
 
-def worker_main(index, conn, task, springs, obs_noise):
+def worker_main(index, conn, task, springs, obs_noise, randomize=False, rand_level=1.0):
     """Owns one env; answers (job_id, params, seed) with (job_id, result) until told to stop."""
     try:
-        env = Go1Env(task, springs=springs, obs_noise=obs_noise, seed=index)
+        env = Go1Env(task, springs=springs, obs_noise=obs_noise, seed=index, randomize=randomize,
+                     rand_level=rand_level)
         while True:
             msg = conn.recv()
             if msg is None:
@@ -218,12 +223,13 @@ class WorkerPool:
 
     A worker that dies or raises stops the run within seconds with its index and error."""
 
-    def __init__(self, n, task, springs, obs_noise):
+    def __init__(self, n, task, springs, obs_noise, randomize=False, rand_level=1.0):
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         self.procs, self.conns = [], []
         for i in range(n):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=worker_main, args=(i, child, task, springs, obs_noise), daemon=True)
+            p = ctx.Process(target=worker_main, args=(i, child, task, springs, obs_noise, randomize, rand_level),
+                            daemon=True)
             p.start()
             child.close()
             self.procs.append(p)
@@ -380,7 +386,7 @@ def train(cfg):
     config = asdict(cfg) | {"workers": n_workers, "run_dir": run_dir, "stage": 1}
     write_json_atomic(os.path.join(run_dir, "config.json"), config)
 
-    pool = WorkerPool(n_workers, cfg.task, springs, cfg.obs_noise)
+    pool = WorkerPool(n_workers, cfg.task, springs, cfg.obs_noise, cfg.randomize, cfg.rand_level)
     t_start = time.time() - wall_offset
     try:
         while env_steps < cfg.max_env_steps:

@@ -54,6 +54,8 @@ def run_policy_episode(env, controller, seed):
             m["return"] = total
             m["reason"] = info["reason"]
             m["trajectory"] = [[round(v, 5) for v in row] for row in traj]
+            if info.get("randomization"):
+                m["randomization"] = info["randomization"]
             return m
 
 
@@ -111,12 +113,12 @@ def summarise(episodes):
 def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False):
     stage, meta, springs, make = load_policy(path)
     env = Go1Env(meta["task"], springs=springs, obs_noise=obs_noise, flight_flag=(stage == 2),
-                 reward_stage=stage)
+                 reward_stage=stage, randomize=randomize)
     controller = make(env)
     eps = [run_policy_episode(env, controller, seed + i) for i in range(episodes)]
     env.close()
     return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": os.path.abspath(path),
-            "seed": seed, "episodes": eps, "summary": summarise(eps)}
+            "seed": seed, "randomize": randomize, "episodes": eps, "summary": summarise(eps)}
 
 
 def print_table(report):
@@ -147,6 +149,7 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")
     parser.add_argument("--no-noise", action="store_true", help="evaluate without observation noise")
+    parser.add_argument("--randomize", action="store_true", help="a randomised robot every episode (Table II)")
     parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF instead")
     parser.add_argument("--strip", default="", help="with --gif: also a PNG strip of six snapshots")
     args = parser.parse_args(argv)
@@ -157,7 +160,8 @@ def main(argv=None):
             n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip)
             print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
             return
-        report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise)
+        report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise,
+                          randomize=args.randomize)
         print_table(report)
         if args.json:
             write_json_atomic(args.json, report)

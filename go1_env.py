@@ -122,6 +122,33 @@ MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
 MIN_FLIGHT_RISE = 0.02  # [m]
 
 
+# --- domain randomisation (paper Table II, reference sec. 2): (nominal, low, high) per quantity --
+RANDOMIZATION = {
+    "leg_mass_scale": (1.0, 0.8, 1.2),  # every leg link's mass (and inertia), drawn per link
+    "payload_mass": (0.0, 0.0, 4.0),  # [kg] added mass rigidly fixed to the trunk
+    "payload_x": (0.0, -0.2, 0.2),  # [m] its offset from the trunk origin
+    "payload_z": (0.0, -0.2, 0.2),  # [m]
+    "spring_k_scale": (1.0, 0.7, 1.3),  # spring stiffness
+    "spring_c_scale": (1.0, 0.7, 1.3),  # spring damping
+    "friction": (1.0, 0.5, 1.0),  # ground lateral friction
+}
+
+
+def draw_randomization(rng, level=1.0, n_leg_links=16):
+    """One robot drawn from the ranges, shrunk towards nominal by level in [0, 1] (0 = nominal)."""
+    out = {}
+    for name, (nominal, lo, hi) in RANDOMIZATION.items():
+        lo_l, hi_l = nominal + level * (lo - nominal), nominal + level * (hi - nominal)
+        size = n_leg_links if name == "leg_mass_scale" else None
+        v = rng.uniform(lo_l, hi_l, size=size)
+        out[name] = v.tolist() if size else float(v)
+    return out
+
+
+def is_nominal(rand):
+    return all(np.all(np.asarray(rand[k]) == RANDOMIZATION[k][0]) for k in RANDOMIZATION)
+
+
 @dataclass(frozen=True)
 class Task:
     """Per-task settings of the world."""
@@ -195,7 +222,7 @@ class Go1Env:
     """Unitree Go1 jumping world with a Gymnasium-style API (without gym)."""
 
     def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False,
-                 reward_stage=1, render=False, spring_params=None):
+                 reward_stage=1, render=False, spring_params=None, randomize=False, rand_level=1.0):
         self.task_name = task
         self.task = check_task(task)
         if reward_stage not in (1, 2):
@@ -208,8 +235,14 @@ class Go1Env:
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.act_dim = ACT_DIM
         self.max_steps = int(round(self.task.time_limit / POLICY_DT))
+        if not 0.0 <= rand_level <= 1.0:
+            raise ValueError(f"rand_level must be in [0, 1], got {rand_level}")
+        self.randomize, self.rand_level = bool(randomize), float(rand_level)
         self.rng = np.random.default_rng(seed)
-        self.springs = Springs(spring_params or SpringParams())
+        self.rand_rng = np.random.default_rng([seed, 1])  # robot draws, apart from the noise stream
+        self.spring_params = spring_params or SpringParams()
+        self.springs = Springs(self.spring_params)
+        self.rand = None
         self.kp, self.kd = KP[self.springs_on].tolist(), KD[self.springs_on].tolist()
         self.kp_land, self.kd_land = [KP_LANDING] * 12, [KD_LANDING] * 12
 
@@ -225,7 +258,8 @@ class Go1Env:
         self._build_world()
 
     # --- world ---------------------------------------------------------------------------------
-    def _build_world(self):
+    def _build_world(self, rand=None):
+        """Load plane and robot, settle 0.5 s at the homing pose, snapshot. rand: a drawn robot."""
         p = self.p
         p.resetSimulation()
         p.setAdditionalSearchPath(pybullet_data.getDataPath())
@@ -243,6 +277,8 @@ class Go1Env:
         self.foot_slot = {link: i for i, link in enumerate(self.foot_ids)}
         for link in range(-1, p.getNumJoints(self.robot_id)):
             p.changeDynamics(self.robot_id, link, lateralFriction=1.0)
+        if rand is not None:
+            self._apply_randomization(rand)
         # disable the default velocity motors so that only our torques act
         p.setJointMotorControlArray(self.robot_id, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)
         # the 1 kHz calls, bound once with their arguments (vectorised joint calls, reference sec. 2)
@@ -263,9 +299,28 @@ class Go1Env:
             self._physics_step(q_ref, self.kp, self.kd)
         self._state_id = p.saveState()
 
+    def _apply_randomization(self, rand):
+        p = self.p
+        for link, scale in zip(range(p.getNumJoints(self.robot_id)), rand["leg_mass_scale"]):
+            mass, _, inertia = p.getDynamicsInfo(self.robot_id, link)[:3]
+            p.changeDynamics(self.robot_id, link, mass=mass * scale,
+                             localInertiaDiagonal=[i * scale for i in inertia])
+        p.changeDynamics(self.plane, -1, lateralFriction=rand["friction"])
+        self.springs.set_params(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
+        if rand["payload_mass"] > 0.0:
+            offset = [rand["payload_x"], 0.0, rand["payload_z"]]
+            start = [a + b for a, b in zip(p.getBasePositionAndOrientation(self.robot_id)[0], offset)]
+            shape = p.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.03] * 3, rgbaColor=[0.2, 0.2, 0.8, 1])
+            self.payload = p.createMultiBody(baseMass=rand["payload_mass"], baseVisualShapeIndex=shape,
+                                             basePosition=start)
+            p.createConstraint(self.robot_id, -1, self.payload, -1, pybullet.JOINT_FIXED, [0, 0, 0],
+                               parentFramePosition=offset, childFramePosition=[0, 0, 0])
+
     def total_mass(self):
         p = self.p
-        return sum(p.getDynamicsInfo(self.robot_id, link)[0] for link in range(-1, p.getNumJoints(self.robot_id)))
+        robot = sum(p.getDynamicsInfo(self.robot_id, link)[0] for link in range(-1, p.getNumJoints(self.robot_id)))
+        payload = self.rand["payload_mass"] if self.rand and self.rand["payload_mass"] > 0 else 0.0
+        return robot + payload
 
     def _physics_step(self, q_ref, kp, kd):
         """One 1 kHz step of torque PD + springs. Returns the applied torque, a list of 12 [N m].
@@ -302,6 +357,11 @@ class Go1Env:
     def reset(self, seed=None):
         if seed is not None:
             self.rng = np.random.default_rng(seed)
+            self.rand_rng = np.random.default_rng([seed, 1])
+        if self.randomize:
+            self.rand = draw_randomization(self.rand_rng, self.rand_level)
+            if not is_nominal(self.rand):  # a new robot: rebuild and settle it (about 25 ms)
+                self._build_world(self.rand)
         self.p.restoreState(self._state_id)
         self.t = 0
         pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
@@ -472,7 +532,8 @@ class Go1Env:
         lin = self.p.getBaseVelocity(self.robot_id)[0]
         return {"pos": pos, "vel": lin, "pitch": self.pitch, "pitch_unwrapped": self.pitch_unwrapped,
                 "contact_force": float(sum(self.foot_forces)), "foot_forces": list(self.foot_forces),
-                "feet_in_contact": int(self.n_contact), "flight": self.n_contact == 0, "t": self.t}
+                "feet_in_contact": int(self.n_contact), "flight": self.n_contact == 0, "t": self.t,
+                "randomization": self.rand}
 
     def _reward(self, done, early):
         if self.reward_stage == 1:

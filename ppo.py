@@ -75,6 +75,8 @@ class Config:
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
+    randomize: bool = False  # domain randomisation (Table II) in every episode
+    rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
     workers: int = 0  # rollout processes; 0 = number of cores
     out: str = "runs"
     run_dir: str = ""  # empty = <out>/<task>_<robot>_stage2_seed<seed>
@@ -109,6 +111,8 @@ def validate(cfg):
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
     if cfg.workers < 0:
         raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
+    if not 0.0 <= cfg.rand_level <= 1.0:
+        raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -221,7 +225,8 @@ class RolloutWorker:
     def __init__(self, index, cfg_dict, stage1_params):
         self.cfg = cfg_dict
         self.env = Go1Env(cfg_dict["task"], springs=cfg_dict["robot"] == "springs", obs_noise=cfg_dict["obs_noise"],
-                          seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2)
+                          seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2,
+                          randomize=cfg_dict["randomize"], rand_level=cfg_dict["rand_level"])
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
         self.rng = np.random.default_rng([cfg_dict["seed"], index])
         self.obs = None

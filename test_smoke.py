@@ -843,3 +843,48 @@ def test_stage2_env_rewards_for_all_tasks():
             _, r, te, tr, info = env.step(np.sin(0.3 * k) * np.ones(6))
             assert math.isfinite(r) and r == pytest.approx(sum(info["terms"].values()))
         env.close()
+
+
+# --- domain randomisation (paper Table II) ----------------------------------------------------------
+def test_randomization_reproducible_and_in_range():
+    draws = []
+    for _ in range(2):
+        env = Go1Env("jump_in_place", randomize=True, seed=7, obs_noise=False)
+        draws.append([env.reset()[1]["randomization"] for _ in range(3)])
+        env.close()
+    assert draws[0] == draws[1]
+    assert draws[0][0] != draws[0][1]
+    for d in draws[0]:
+        for name, (nominal, lo, hi) in go1_env.RANDOMIZATION.items():
+            vals = np.atleast_1d(d[name])
+            assert np.all((lo <= vals) & (vals <= hi)), name
+    half = go1_env.draw_randomization(np.random.default_rng(0), level=0.5)
+    assert 0.0 <= half["payload_mass"] <= 2.0 and 0.75 <= half["friction"] <= 1.0
+
+
+def test_randomization_payload_adds_weight():
+    env = Go1Env("jump_in_place", randomize=True, seed=11, obs_noise=False)
+    _, info = env.reset()
+    rand = info["randomization"]
+    legs = sum((s - 1.0) * m for s, m in zip(rand["leg_mass_scale"], [0.591, 0.92, 0.131, 0.06] * 4))
+    assert env.total_mass() == pytest.approx(12.012 + legs + rand["payload_mass"], abs=1e-3)
+    assert rand["payload_mass"] > 0.5
+    for _ in range(100):
+        _, _, te, _, info = env.step(env.home_action)
+        assert not te
+    # standing: the feet carry the whole weight, payload included
+    assert sum(info["foot_forces"]) == pytest.approx(env.total_mass() * 9.81, rel=0.05)
+    env.close()
+
+
+def test_randomization_level_zero_is_nominal():
+    nominal = Go1Env("jump_in_place", seed=5)
+    zero = Go1Env("jump_in_place", seed=5, randomize=True, rand_level=0.0)
+    a, _ = nominal.reset()
+    b, info = zero.reset()
+    assert np.array_equal(a, b) and go1_env.is_nominal(info["randomization"])
+    for k in range(50):
+        act = np.sin(0.2 * k) * np.ones(6)
+        assert np.array_equal(nominal.step(act)[0], zero.step(act)[0])
+    with pytest.raises(ValueError, match="rand_level"):
+        Go1Env("jump_in_place", randomize=True, rand_level=1.5)
