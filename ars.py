@@ -408,10 +408,11 @@ def train(cfg):
             r_minus = np.array([r["return"] for r in train_res[1::2]])
             returns = np.concatenate([r_plus, r_minus])
             if not np.all(np.isfinite(returns)):
-                raise RuntimeError(f"non-finite returns at iteration {iteration}; the last good checkpoint is kept")
-            theta, _ = ars_update(theta, deltas, r_plus, r_minus, cfg.n_top, cfg.step_size)
+                raise RuntimeError(f"non-finite returns at iteration {iteration + 1}; the last good checkpoint is kept")
+            with np.errstate(over="ignore", invalid="ignore"):
+                theta, _ = ars_update(theta, deltas, r_plus, r_minus, cfg.n_top, cfg.step_size)
             if not np.all(np.isfinite(theta)):
-                raise RuntimeError(f"the update made the weights non-finite at iteration {iteration}; "
+                raise RuntimeError(f"the update made the weights non-finite at iteration {iteration + 1}; "
                                    "the last good checkpoint is kept")
             for r in train_res:  # merged in job order: deterministic whatever the worker count
                 norm.update(r["steps"], r["obs_sum"], r["obs_sq"])

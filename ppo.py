@@ -60,6 +60,7 @@ class Config:
     finetune_steps: int = 2_000_000  # budget of the dense-reward phase [env steps]
     bc_steps: int = 0  # not in the paper: behaviour cloning on this many stage-1 steps first (0 = off)
     bc_epochs: int = 30  # passes of supervised regression mu(s) -> a_ars over the cloning data
+    bc_noise: float = 0.1  # std of noise added to the executed stage-1 actions while cloning (DART)
     rollout_steps: int = 4096  # transitions per update, all workers together
     minibatch: int = 128
     epochs: int = 10
@@ -96,8 +97,8 @@ def validate(cfg):
         raise ValueError(f"unknown robot {cfg.robot!r}; choose one of {', '.join(ROBOTS)}")
     if not cfg.init:
         raise ValueError("--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file")
-    if cfg.bc_steps < 0 or cfg.bc_epochs < 0:
-        raise ValueError("--bc-steps and --bc-epochs must be zero or positive")
+    if cfg.bc_steps < 0 or cfg.bc_epochs < 0 or cfg.bc_noise < 0:
+        raise ValueError("--bc-steps, --bc-epochs and --bc-noise must be zero or positive")
     for name in ("rollout_steps", "minibatch", "epochs"):
         if getattr(cfg, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
@@ -253,8 +254,10 @@ class RolloutWorker:
             a = mu + std_a * self.rng.standard_normal(ACT_DIM)
             logp = float(-0.5 * (((a - mu) / std_a) ** 2).sum() - np.log(std_a).sum() - 0.5 * ACT_DIM * math.log(2 * math.pi))
             a_ars, landing = self.teacher.act(self.obs, self.info)  # what stage 1 would do here
-            if phase == "teacher":  # behaviour-cloning data: the stage-1 controller itself acts
-                a, mu = a_ars.copy(), a_ars.copy()
+            if phase == "teacher":  # behaviour-cloning data: the stage-1 controller itself acts,
+                # with a little noise so that the data also covers states just off its path (DART)
+                mu = a_ars.copy()
+                a = a_ars + self.cfg["bc_noise"] * self.rng.standard_normal(ACT_DIM)
             a_env = np.clip(a, -1.0, 1.0)
             obs, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             r = rewards.r_imitation(a_env, a_ars, self.cfg["w_a"], self.cfg["w_b"]) if phase == "imitation" else r_env

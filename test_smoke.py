@@ -888,3 +888,13 @@ def test_randomization_level_zero_is_nominal():
         assert np.array_equal(nominal.step(act)[0], zero.step(act)[0])
     with pytest.raises(ValueError, match="rand_level"):
         Go1Env("jump_in_place", randomize=True, rand_level=1.5)
+
+
+def test_ars_non_finite_update_stops_and_keeps_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    out = run_script("ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1", "--eval-episodes", "0",
+                     "--step-size", "1e308", "--max-env-steps", "20000", "--run-dir", str(run))
+    assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    # nothing non-finite was saved: no checkpoint or policy from the failed iteration
+    assert not (run / "checkpoint.npz").exists() and not (run / "policy.npz").exists()
