@@ -77,7 +77,7 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
 
     def snap():
         x, _, z = info["pos"]
-        view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[x, 0, 0.5], distance=2.2, yaw=0,
+        view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[x, 0, 0.45], distance=1.7, yaw=0,
                                                    pitch=-8, roll=0, upAxisIndex=2)
         img = p.getCameraImage(width, height, view, proj, renderer=go1_env.pybullet.ER_TINY_RENDERER)[2]
         frames.append(Image.fromarray(np.reshape(np.asarray(img, dtype=np.uint8), (height, width, 4))[:, :, :3]))
