@@ -58,6 +58,10 @@ if want stage1; then
   stage1 jump_forward springs 3000000 --n-directions 16 --n-top 8
   # jump forward, rigid: ~20 min
   stage1 jump_forward rigid 3000000 --n-directions 16 --n-top 8
+  # pronk and back-flip, springs: the same search with the Appendix-B rewards; not tuned yet
+  # (their rewards' open constants are marked "chosen here" in rewards.py), ~20 min each
+  stage1 pronk springs 3000000 --n-directions 16 --n-top 8
+  stage1 backflip springs 3000000 --n-directions 16 --n-top 8
 fi
 
 # --- stage 1, policy class: linear vs MLP on jump in place, springs (paper Fig. 6) ----------------
@@ -91,6 +95,9 @@ if want stage2; then
   stage2 jump_in_place rigid 1000000 2000000
   stage2 jump_forward springs 1000000 2000000
   stage2 jump_forward rigid 1000000 2000000
+  # pronk and back-flip: not tuned yet
+  stage2 pronk springs 1000000 2000000
+  stage2 backflip springs 1000000 2000000
 fi
 
 # --- evaluation: 20 noisy episodes on unseen seeds (evaluate.py) ----------------------------------
