@@ -634,7 +634,8 @@ def test_run_all_smoke(tmp_path):
     out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     res = tmp_path / "run" / "results"
-    for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid"):
+    for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
+                 "pronk_springs", "backflip_springs"):
         for f in ("stage1.npz", "stage2.pt", "eval_stage1.json", "eval_stage2.json", "stage1_progress.csv",
                   "stage2_progress.csv"):
             assert (res / name / f).is_file(), f"{name}/{f} missing"
