@@ -12,6 +12,7 @@ at 100 Hz], "summary": {metric: {"mean", "std"}}}. The metrics are defined once,
 import argparse
 import json
 import os
+import signal
 import sys
 
 import numpy as np
@@ -143,6 +144,7 @@ def write_json_atomic(path, obj):
 
 
 def main(argv=None):
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `evaluate.py ... | head` ends quietly
     parser = argparse.ArgumentParser(description="Evaluate a stage-1 (.npz) or stage-2 (.pt) policy file.")
     parser.add_argument("policy", help="policy file")
     parser.add_argument("--episodes", type=int, default=20)
