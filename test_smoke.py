@@ -899,3 +899,33 @@ def test_ars_non_finite_update_stops_and_keeps_checkpoint(tmp_path):
     assert len(out.stderr.strip().splitlines()) == 1
     # nothing non-finite was saved: no checkpoint or policy from the failed iteration
     assert not (run / "checkpoint.npz").exists() and not (run / "policy.npz").exists()
+
+
+def test_ppo_sigkill_then_resume(tmp_path):
+    import csv
+    import signal
+    import time as _time
+    init = _stage1_file(tmp_path / "s1.npz")
+    run = tmp_path / "run"
+    flags = ["ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "1280", "--rollout-steps",
+             "256", "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
+    proc = subprocess.Popen([PY, *flags], cwd=HERE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = _time.time() + 120
+    while _time.time() < deadline:
+        rows = list(csv.DictReader(open(run / "progress.csv"))) if (run / "progress.csv").exists() else []
+        if len(rows) >= 2:
+            break
+        _time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    import torch
+    done = int(torch.load(run / "checkpoint.pt", weights_only=True)["update"])
+    assert 2 <= done < 6, "the run ended before it could be killed"
+    out = run_script(*flags, "--resume")
+    assert out.returncode == 0, out.stderr
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [int(r["update"]) for r in rows] == list(range(1, 7))  # nothing lost, nothing repeated
+    assert [r["phase"] for r in rows] == ["imitation"] + ["finetune"] * 5
+    existing = run_script(*flags)
+    assert existing.returncode == 2 and "exists" in existing.stderr and "Traceback" not in existing.stderr
