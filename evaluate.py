@@ -12,6 +12,7 @@ at 100 Hz], "summary": {metric: {"mean", "std"}}}. The metrics are defined once,
 import argparse
 import json
 import os
+import signal
 import sys
 
 import numpy as np
@@ -54,6 +55,8 @@ def run_policy_episode(env, controller, seed):
             m["return"] = total
             m["reason"] = info["reason"]
             m["trajectory"] = [[round(v, 5) for v in row] for row in traj]
+            if info.get("randomization"):
+                m["randomization"] = info["randomization"]
             return m
 
 
@@ -75,7 +78,7 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
 
     def snap():
         x, _, z = info["pos"]
-        view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[x, 0, 0.5], distance=2.2, yaw=0,
+        view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[x, 0, 0.45], distance=1.7, yaw=0,
                                                    pitch=-8, roll=0, upAxisIndex=2)
         img = p.getCameraImage(width, height, view, proj, renderer=go1_env.pybullet.ER_TINY_RENDERER)[2]
         frames.append(Image.fromarray(np.reshape(np.asarray(img, dtype=np.uint8), (height, width, 4))[:, :, :3]))
@@ -111,12 +114,12 @@ def summarise(episodes):
 def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False):
     stage, meta, springs, make = load_policy(path)
     env = Go1Env(meta["task"], springs=springs, obs_noise=obs_noise, flight_flag=(stage == 2),
-                 reward_stage=stage)
+                 reward_stage=stage, randomize=randomize)
     controller = make(env)
     eps = [run_policy_episode(env, controller, seed + i) for i in range(episodes)]
     env.close()
     return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": os.path.abspath(path),
-            "seed": seed, "episodes": eps, "summary": summarise(eps)}
+            "seed": seed, "randomize": randomize, "episodes": eps, "summary": summarise(eps)}
 
 
 def print_table(report):
@@ -141,12 +144,14 @@ def write_json_atomic(path, obj):
 
 
 def main(argv=None):
+    signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `evaluate.py ... | head` ends quietly
     parser = argparse.ArgumentParser(description="Evaluate a stage-1 (.npz) or stage-2 (.pt) policy file.")
     parser.add_argument("policy", help="policy file")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")
     parser.add_argument("--no-noise", action="store_true", help="evaluate without observation noise")
+    parser.add_argument("--randomize", action="store_true", help="a randomised robot every episode (Table II)")
     parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF instead")
     parser.add_argument("--strip", default="", help="with --gif: also a PNG strip of six snapshots")
     args = parser.parse_args(argv)
@@ -157,7 +162,8 @@ def main(argv=None):
             n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip)
             print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
             return
-        report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise)
+        report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise,
+                          randomize=args.randomize)
         print_table(report)
         if args.json:
             write_json_atomic(args.json, report)

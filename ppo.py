@@ -60,6 +60,7 @@ class Config:
     finetune_steps: int = 2_000_000  # budget of the dense-reward phase [env steps]
     bc_steps: int = 0  # not in the paper: behaviour cloning on this many stage-1 steps first (0 = off)
     bc_epochs: int = 30  # passes of supervised regression mu(s) -> a_ars over the cloning data
+    bc_noise: float = 0.1  # std of noise added to the executed stage-1 actions while cloning (DART)
     rollout_steps: int = 4096  # transitions per update, all workers together
     minibatch: int = 128
     epochs: int = 10
@@ -75,6 +76,8 @@ class Config:
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
+    randomize: bool = False  # domain randomisation (Table II) in every episode
+    rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
     workers: int = 0  # rollout processes; 0 = number of cores
     out: str = "runs"
     run_dir: str = ""  # empty = <out>/<task>_<robot>_stage2_seed<seed>
@@ -94,8 +97,8 @@ def validate(cfg):
         raise ValueError(f"unknown robot {cfg.robot!r}; choose one of {', '.join(ROBOTS)}")
     if not cfg.init:
         raise ValueError("--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file")
-    if cfg.bc_steps < 0 or cfg.bc_epochs < 0:
-        raise ValueError("--bc-steps and --bc-epochs must be zero or positive")
+    if cfg.bc_steps < 0 or cfg.bc_epochs < 0 or cfg.bc_noise < 0:
+        raise ValueError("--bc-steps, --bc-epochs and --bc-noise must be zero or positive")
     for name in ("rollout_steps", "minibatch", "epochs"):
         if getattr(cfg, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
@@ -109,6 +112,8 @@ def validate(cfg):
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
     if cfg.workers < 0:
         raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
+    if not 0.0 <= cfg.rand_level <= 1.0:
+        raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -221,7 +226,8 @@ class RolloutWorker:
     def __init__(self, index, cfg_dict, stage1_params):
         self.cfg = cfg_dict
         self.env = Go1Env(cfg_dict["task"], springs=cfg_dict["robot"] == "springs", obs_noise=cfg_dict["obs_noise"],
-                          seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2)
+                          seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2,
+                          randomize=cfg_dict["randomize"], rand_level=cfg_dict["rand_level"])
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
         self.rng = np.random.default_rng([cfg_dict["seed"], index])
         self.obs = None
@@ -248,8 +254,10 @@ class RolloutWorker:
             a = mu + std_a * self.rng.standard_normal(ACT_DIM)
             logp = float(-0.5 * (((a - mu) / std_a) ** 2).sum() - np.log(std_a).sum() - 0.5 * ACT_DIM * math.log(2 * math.pi))
             a_ars, landing = self.teacher.act(self.obs, self.info)  # what stage 1 would do here
-            if phase == "teacher":  # behaviour-cloning data: the stage-1 controller itself acts
-                a, mu = a_ars.copy(), a_ars.copy()
+            if phase == "teacher":  # behaviour-cloning data: the stage-1 controller itself acts,
+                # with a little noise so that the data also covers states just off its path (DART)
+                mu = a_ars.copy()
+                a = a_ars + self.cfg["bc_noise"] * self.rng.standard_normal(ACT_DIM)
             a_env = np.clip(a, -1.0, 1.0)
             obs, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             r = rewards.r_imitation(a_env, a_ars, self.cfg["w_a"], self.cfg["w_b"]) if phase == "imitation" else r_env

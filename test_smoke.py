@@ -634,7 +634,8 @@ def test_run_all_smoke(tmp_path):
     out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     res = tmp_path / "run" / "results"
-    for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid"):
+    for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
+                 "pronk_springs", "backflip_springs"):
         for f in ("stage1.npz", "stage2.pt", "eval_stage1.json", "eval_stage2.json", "stage1_progress.csv",
                   "stage2_progress.csv"):
             assert (res / name / f).is_file(), f"{name}/{f} missing"
@@ -775,3 +776,156 @@ def test_truncated_policy_files(tmp_path):
     torch.save({"something": 1}, str(tmp_path / "other.pt"))
     out = run_script("evaluate.py", str(tmp_path / "other.pt"))
     assert out.returncode == 2 and "not a stage-2 policy file" in out.stderr
+
+
+# --- pronk and back-flip rewards (Appendix B) ------------------------------------------------------
+def test_pronk_single_jump_and_entropy():
+    c = rewards.STAGE1["pronk"]
+    assert rewards.p_single_jump(0.45, 0.6, c) == pytest.approx(1.0)
+    assert rewards.p_single_jump(0.225, 0.3, c) == pytest.approx(0.3 * 0.5 + 0.7 * 0.5)
+    assert rewards.p_single_jump(0.9, 2.0, c) == pytest.approx(1.0)  # capped
+    assert rewards.jump_entropy([0.5, 0.5, 0.5, 0.5]) == pytest.approx(1.0)  # equal jumps: maximal
+    unequal = rewards.jump_entropy([0.9, 0.1])
+    q = np.array([0.9, 0.1])
+    assert unequal == pytest.approx(-(q * np.log(q)).sum() / math.log(2))
+    assert unequal < 1.0
+    assert rewards.jump_entropy([0.7]) == 0.0 and rewards.jump_entropy([]) == 0.0
+
+
+def test_pronk_stage1_by_hand():
+    c = rewards.STAGE1["pronk"]
+    rises, dists = [0.45, 0.225], [0.6, 0.3]
+    p = [1.0, 0.5]
+    S = -(np.array([2 / 3, 1 / 3]) * np.log([2 / 3, 1 / 3])).sum() / math.log(2)
+    total, terms = rewards.stage1_reward("pronk", 0.45, 0.1, 0.0, 0.9, early=False, apex_rises=rises,
+                                         jump_distances=dists, t_n=1.0)
+    r_avg = 0.75 * (0.3 * math.exp(-0.01 / 0.0225) + 0.5 * 1.0 + 0.5 * S + 0.5)
+    assert terms["r_avg"] == pytest.approx(1.0 * r_avg)
+    assert terms["r_max"] == pytest.approx(0.5 * 1.0)
+    assert terms["r_count"] == pytest.approx(0.1 * 1)  # only the first jump is >= 0.7
+    assert terms["r_bonus"] == pytest.approx(0.2)
+    assert total == pytest.approx(sum(terms.values()))
+
+
+def test_backflip_stage1_by_hand():
+    total, terms = rewards.stage1_reward("backflip", 0.2, 0.0, 0.0, 0.0, early=True, max_z=0.5,
+                                         back_pitch=math.pi)
+    h, th = 0.5, 0.5
+    assert terms["r_h"] == pytest.approx(0.4 * h) and terms["r_theta"] == pytest.approx(0.4 * th)
+    assert terms["r_h_theta"] == pytest.approx(h * th) and terms["r_bonus"] == 0.0
+    _, terms = rewards.stage1_reward("backflip", 0.2, 0.0, 0.0, 0.0, early=False, max_z=0.9,
+                                     back_pitch=7.0)
+    assert terms["r_h"] == pytest.approx(0.4) and terms["r_theta"] == pytest.approx(0.4)
+    assert terms["r_bonus"] == pytest.approx(0.2)
+
+
+def test_pronk_and_backflip_stage2_terms_by_hand():
+    c = rewards.STAGE2["pronk"]
+    assert rewards.r_p(10.0, c) == pytest.approx(2e-3 * math.exp(-0.5))
+    p = [0.8, 0.8]
+    assert rewards.r_j(p, c) == pytest.approx(0.05 * 0.8 * (1.0 + 0.5))
+    assert rewards.r_j([0.8, 0.3], c) == 0.0  # the landed jump is below the threshold
+    total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
+                                         energy=0.0, landed_jumps=[(0.45, 0.6)])
+    assert terms["r_j"] == pytest.approx(0.05 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms
+    cb = rewards.STAGE2["backflip"]
+    total, terms = rewards.stage2_reward("backflip", 0.6, 0.0, 0.0, 0.0, np.zeros(6), -math.pi, True, False,
+                                         1.0, 0.0, back_pitch=math.pi, max_back_pitch=2 * math.pi)
+    assert terms["r_theta"] == pytest.approx(1e-2 * 0.5)
+    assert terms["r_bonus"] == pytest.approx(1.0 * 1.0 * 1.0)
+    assert "r_d" not in terms
+
+
+def test_stage2_env_rewards_for_all_tasks():
+    for task in ("pronk", "backflip"):
+        env = Go1Env(task, obs_noise=False, reward_stage=2, flight_flag=True)
+        env.reset()
+        for k in range(20):
+            _, r, te, tr, info = env.step(np.sin(0.3 * k) * np.ones(6))
+            assert math.isfinite(r) and r == pytest.approx(sum(info["terms"].values()))
+        env.close()
+
+
+# --- domain randomisation (paper Table II) ----------------------------------------------------------
+def test_randomization_reproducible_and_in_range():
+    draws = []
+    for _ in range(2):
+        env = Go1Env("jump_in_place", randomize=True, seed=7, obs_noise=False)
+        draws.append([env.reset()[1]["randomization"] for _ in range(3)])
+        env.close()
+    assert draws[0] == draws[1]
+    assert draws[0][0] != draws[0][1]
+    for d in draws[0]:
+        for name, (nominal, lo, hi) in go1_env.RANDOMIZATION.items():
+            vals = np.atleast_1d(d[name])
+            assert np.all((lo <= vals) & (vals <= hi)), name
+    half = go1_env.draw_randomization(np.random.default_rng(0), level=0.5)
+    assert 0.0 <= half["payload_mass"] <= 2.0 and 0.75 <= half["friction"] <= 1.0
+
+
+def test_randomization_payload_adds_weight():
+    env = Go1Env("jump_in_place", randomize=True, seed=11, obs_noise=False)
+    _, info = env.reset()
+    rand = info["randomization"]
+    legs = sum((s - 1.0) * m for s, m in zip(rand["leg_mass_scale"], [0.591, 0.92, 0.131, 0.06] * 4))
+    assert env.total_mass() == pytest.approx(12.012 + legs + rand["payload_mass"], abs=1e-3)
+    assert rand["payload_mass"] > 0.5
+    for _ in range(100):
+        _, _, te, _, info = env.step(env.home_action)
+        assert not te
+    # standing: the feet carry the whole weight, payload included
+    assert sum(info["foot_forces"]) == pytest.approx(env.total_mass() * 9.81, rel=0.05)
+    env.close()
+
+
+def test_randomization_level_zero_is_nominal():
+    nominal = Go1Env("jump_in_place", seed=5)
+    zero = Go1Env("jump_in_place", seed=5, randomize=True, rand_level=0.0)
+    a, _ = nominal.reset()
+    b, info = zero.reset()
+    assert np.array_equal(a, b) and go1_env.is_nominal(info["randomization"])
+    for k in range(50):
+        act = np.sin(0.2 * k) * np.ones(6)
+        assert np.array_equal(nominal.step(act)[0], zero.step(act)[0])
+    with pytest.raises(ValueError, match="rand_level"):
+        Go1Env("jump_in_place", randomize=True, rand_level=1.5)
+
+
+def test_ars_non_finite_update_stops_and_keeps_checkpoint(tmp_path):
+    run = tmp_path / "run"
+    out = run_script("ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1", "--eval-episodes", "0",
+                     "--step-size", "1e308", "--max-env-steps", "20000", "--run-dir", str(run))
+    assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    # nothing non-finite was saved: no checkpoint or policy from the failed iteration
+    assert not (run / "checkpoint.npz").exists() and not (run / "policy.npz").exists()
+
+
+def test_ppo_sigkill_then_resume(tmp_path):
+    import csv
+    import signal
+    import time as _time
+    init = _stage1_file(tmp_path / "s1.npz")
+    run = tmp_path / "run"
+    flags = ["ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "1280", "--rollout-steps",
+             "256", "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
+    proc = subprocess.Popen([PY, *flags], cwd=HERE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = _time.time() + 120
+    while _time.time() < deadline:
+        rows = list(csv.DictReader(open(run / "progress.csv"))) if (run / "progress.csv").exists() else []
+        if len(rows) >= 2:
+            break
+        _time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    import torch
+    done = int(torch.load(run / "checkpoint.pt", weights_only=True)["update"])
+    assert 2 <= done < 6, "the run ended before it could be killed"
+    out = run_script(*flags, "--resume")
+    assert out.returncode == 0, out.stderr
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    assert [int(r["update"]) for r in rows] == list(range(1, 7))  # nothing lost, nothing repeated
+    assert [r["phase"] for r in rows] == ["imitation"] + ["finetune"] * 5
+    existing = run_script(*flags)
+    assert existing.returncode == 2 and "exists" in existing.stderr and "Traceback" not in existing.stderr
