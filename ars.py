@@ -235,6 +235,13 @@ class WorkerPool:
             self.procs.append(p)
             self.conns.append(parent)
 
+    def _send(self, i, msg):
+        try:
+            self.conns[i].send(msg)
+        except OSError:
+            self.procs[i].join(timeout=1.0)
+            raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
+
     def run(self, jobs):
         """jobs: list of (params, seed). Returns the results in job order."""
         results = [None] * len(jobs)
@@ -243,7 +250,7 @@ class WorkerPool:
         for i, conn in enumerate(self.conns):
             if pending:
                 job_id, (params, seed) = pending.pop()
-                conn.send((job_id, params, seed))
+                self._send(i, (job_id, params, seed))
                 busy[i] = job_id
         while busy:
             ready = wait([self.conns[i] for i in busy] + [self.procs[i].sentinel for i in busy], timeout=5.0)
@@ -252,7 +259,8 @@ class WorkerPool:
                 if conn in ready or conn.poll():
                     try:
                         msg = conn.recv()
-                    except EOFError:
+                    except (EOFError, OSError):
+                        self.procs[i].join(timeout=1.0)
                         raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
                     if msg[0] == "error":
                         raise RuntimeError(f"worker {msg[1]} failed: {msg[2]}")
@@ -260,7 +268,7 @@ class WorkerPool:
                     del busy[i]
                     if pending:
                         job_id, (params, seed) = pending.pop()
-                        conn.send((job_id, params, seed))
+                        self._send(i, (job_id, params, seed))
                         busy[i] = job_id
                 elif not self.procs[i].is_alive():
                     raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})")

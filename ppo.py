@@ -138,7 +138,8 @@ class ActorCritic(nn.Module):
             self.critic[-1].weight.mul_(0.1)
 
     def dist(self, obs):
-        return torch.distributions.Normal(self.actor(obs), self.log_std.exp())
+        # validate_args=False: a non-finite std is caught by the learner's own check, with its message
+        return torch.distributions.Normal(self.actor(obs), self.log_std.exp(), validate_args=False)
 
     def value(self, obs):
         return self.critic(obs).squeeze(-1)
@@ -313,8 +314,12 @@ class WorkerPool:
             self.conns.append(parent)
 
     def collect(self, steps_each, *args):
-        for conn in self.conns:
-            conn.send((steps_each, *args))
+        for i, conn in enumerate(self.conns):
+            try:
+                conn.send((steps_each, *args))
+            except OSError:
+                self.procs[i].join(timeout=1.0)
+                raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
         results = [None] * len(self.conns)
         while any(r is None for r in results):
             waiting = [i for i, r in enumerate(results) if r is None]
@@ -323,7 +328,8 @@ class WorkerPool:
                 if self.conns[i] in ready or self.conns[i].poll():
                     try:
                         msg = self.conns[i].recv()
-                    except EOFError:
+                    except (EOFError, OSError):
+                        self.procs[i].join(timeout=1.0)
                         raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
                     if msg[0] == "error":
                         raise RuntimeError(f"worker {msg[1]} failed: {msg[2]}")
@@ -553,13 +559,19 @@ def train(cfg):
                     pg = ppo_loss(new_logp, logp_b[idx], adv, cfg.clip)
                     v = ((model.value(obs_b[idx]) - ret_b[idx]) ** 2).mean()
                     loss = pg + cfg.vf_coef * v - cfg.ent_coef * dist.entropy().sum(-1).mean()
+                    if not torch.isfinite(loss):
+                        raise RuntimeError(f"learning produced a non-finite loss at update {update + 1}; "
+                                           "the last good checkpoint is kept")
                     opt.zero_grad()
                     loss.backward()
                     nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
                     opt.step()
                     pg_losses.append(pg.item())
                     v_losses.append(v.item())
-            if not all(torch.isfinite(p).all() for p in model.parameters()):
+            with torch.no_grad():
+                finite = (all(torch.isfinite(p).all() for p in model.parameters())
+                          and torch.isfinite(model.actor(obs_b)).all() and torch.isfinite(model.value(obs_b)).all())
+            if not finite:
                 raise RuntimeError(f"the update made the network non-finite at update {update}; "
                                    "the last good checkpoint is kept")
             norm.update(cat("obs_raw"))

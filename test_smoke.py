@@ -732,7 +732,7 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--task", "moonwalk"], "unknown task"),
     (["--robot", "soft"], "unknown robot"),
     (["--lr", "0"], "must be positive"),
-    (["--lr", "-1e-3"], "must be positive"),
+    (["--lr=-1e-3"], "must be positive"),
     (["--finetune-steps", "-5"], "must be zero or positive"),
     (["--imitation-steps", "0", "--finetune-steps", "0"], "must be positive"),
     (["--workers", "-2"], "must be positive"),
@@ -929,3 +929,14 @@ def test_ppo_sigkill_then_resume(tmp_path):
     assert [r["phase"] for r in rows] == ["imitation"] + ["finetune"] * 5
     existing = run_script(*flags)
     assert existing.returncode == 2 and "exists" in existing.stderr and "Traceback" not in existing.stderr
+
+
+def test_ppo_non_finite_learning_stops_and_keeps_checkpoint(tmp_path):
+    init = _stage1_file(tmp_path / "s1.npz")
+    run = tmp_path / "run"
+    out = run_script("ppo.py", "--init", init, "--lr", "1e30", "--imitation-steps", "2048", "--finetune-steps", "0",
+                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
+                     "--run-dir", str(run))
+    assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1
+    assert not (run / "policy.pt").exists() and not (run / "checkpoint.pt").exists()
