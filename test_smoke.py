@@ -940,3 +940,22 @@ def test_ppo_non_finite_learning_stops_and_keeps_checkpoint(tmp_path):
     assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert not (run / "policy.pt").exists() and not (run / "checkpoint.pt").exists()
+
+
+def test_ppo_dead_worker_stops_the_run(tmp_path):
+    import signal
+    import time as _time
+    import ppo
+    cfg = dict(vars(ppo.Config()), init=_stage1_file(tmp_path / "s1.npz"))
+    params, _ = go1_env.load_stage1(cfg["init"])
+    pool = ppo.WorkerPool(2, cfg, params)
+    try:
+        model = ppo.ActorCritic()
+        os.kill(pool.procs[0].pid, signal.SIGKILL)
+        t0 = _time.time()
+        with pytest.raises(RuntimeError, match="worker 0 died"):
+            pool.collect(64, ppo.numpy_weights(model.actor), ppo.numpy_weights(model.critic),
+                         np.zeros(6), np.zeros(16), np.ones(16), "imitation")
+        assert _time.time() - t0 < 30
+    finally:
+        pool.close()
