@@ -191,7 +191,6 @@ def rollout(env, params, seed):
     while True:
         s_sum += obs[:OBS_DIM]
         s_sq += obs[:OBS_DIM] ** 2
-        info["pitch0"] = env.pitch0
         action, landing = controller.act(obs, info)
         obs, reward, terminated, truncated, info = env.step(action, landing=landing)
         total += reward

@@ -33,31 +33,18 @@ def load_policy(path):
     params, meta = go1_env.load_stage1(path)
     springs = meta["robot"] == "springs"
 
-    def make(env):
-        ctrl = Stage1Controller(params, env.home_action, meta["task"])
-        return ctrl
-    return 1, meta, springs, make
+    return 1, meta, springs, lambda env: Stage1Controller(params, env.home_action, meta["task"])
 
 
 def run_policy_episode(env, controller, seed):
-    obs, info = env.reset(seed=seed)
-    controller.reset()
-    traj = [(0.0, info["pos"][0], info["pos"][2], info["pitch_unwrapped"])]
-    total = 0.0
-    while True:
-        info["pitch0"] = env.pitch0
-        action, landing = controller.act(obs, info)
-        obs, reward, terminated, truncated, info = env.step(action, landing=landing)
-        total += reward
-        traj.append((env.t * go1_env.POLICY_DT, info["pos"][0], info["pos"][2], info["pitch_unwrapped"]))
-        if terminated or truncated:
-            m = dict(info["metrics"])
-            m["return"] = total
-            m["reason"] = info["reason"]
-            m["trajectory"] = [[round(v, 5) for v in row] for row in traj]
-            if info.get("randomization"):
-                m["randomization"] = info["randomization"]
-            return m
+    total, info, traj = go1_env.run_episode(env, controller, seed=seed, record=True)
+    m = dict(info["metrics"])
+    m["return"] = total
+    m["reason"] = info["reason"]
+    m["trajectory"] = [[round(v, 5) for v in row] for row in traj]
+    if info.get("randomization"):
+        m["randomization"] = info["randomization"]
+    return m
 
 
 def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
@@ -68,30 +55,22 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
     stage, meta, springs, make = load_policy(policy_path)
     env = Go1Env(meta["task"], springs=springs, obs_noise=True, flight_flag=(stage == 2), reward_stage=stage)
     controller = make(env)
-    obs, info = env.reset(seed=seed)
-    controller.reset()
     p = env.p
     every = max(1, int(round(1.0 / (fps * go1_env.POLICY_DT))))
     frames = []
     width, height = size
     proj = p.computeProjectionMatrixFOV(fov=50, aspect=width / height, nearVal=0.05, farVal=10.0)
 
-    def snap():
+    def snap(info):
+        if env.t % every:
+            return
         x, _, z = info["pos"]
         view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[x, 0, 0.45], distance=1.7, yaw=0,
                                                    pitch=-8, roll=0, upAxisIndex=2)
         img = p.getCameraImage(width, height, view, proj, renderer=go1_env.pybullet.ER_TINY_RENDERER)[2]
         frames.append(Image.fromarray(np.reshape(np.asarray(img, dtype=np.uint8), (height, width, 4))[:, :, :3]))
 
-    snap()
-    while True:
-        info["pitch0"] = env.pitch0
-        action, landing = controller.act(obs, info)
-        obs, _, terminated, truncated, info = env.step(action, landing=landing)
-        if env.t % every == 0:
-            snap()
-        if terminated or truncated:
-            break
+    go1_env.run_episode(env, controller, seed=seed, on_step=snap)
     env.close()
     frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
     if strip:

@@ -232,6 +232,7 @@ class Go1Env:
         self.obs_noise = bool(obs_noise)
         self.flight_flag = bool(flight_flag)
         self.reward_stage = reward_stage
+        self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.act_dim = ACT_DIM
         self.max_steps = int(round(self.task.time_limit / POLICY_DT))
@@ -470,7 +471,7 @@ class Go1Env:
         for i in range(ACTION_REPEAT):
             tau = self._physics_step(q_ref, kp, kd)
             self._track(t0 + (i + 1) * PHYSICS_DT)
-            if self.reward_stage == 2:
+            if self._track_energy:
                 energy += sum(abs(t * v) for t, v in zip(tau, self._qd)) * PHYSICS_DT  # [J]
         self._step_energy = energy
         self.t += 1
@@ -531,6 +532,7 @@ class Go1Env:
         pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
         lin = self.p.getBaseVelocity(self.robot_id)[0]
         return {"pos": pos, "vel": lin, "pitch": self.pitch, "pitch_unwrapped": self.pitch_unwrapped,
+                "pitch0": self.pitch0,
                 "contact_force": float(sum(self.foot_forces)), "foot_forces": list(self.foot_forces),
                 "feet_in_contact": int(self.n_contact), "flight": self.n_contact == 0, "t": self.t,
                 "randomization": self.rand}
@@ -670,7 +672,7 @@ class Stage1Controller:
                 self.past_apex = self.past_apex or hdot <= 0.0
                 return (self.home if self.past_apex else self.last_takeoff), False
             if self.task == "backflip":
-                backward = -(info["pitch_unwrapped"] - info.get("pitch0", 0.0))
+                backward = -(info["pitch_unwrapped"] - info["pitch0"])
                 self.tuck_done = self.tuck_done or backward >= BACKFLIP_TUCK_UNTIL
                 return (self.home if self.tuck_done else BACKFLIP_TUCK), False
             return self.home, False
@@ -716,21 +718,25 @@ def load_stage1(path, task=None, robot=None):
     return params, meta
 
 
-def run_episode(env, controller, seed=None, record=False):
-    """One episode of a stage-1 controller. -> (return, metrics, trajectory rows (t, x, z, pitch))."""
+def run_episode(env, controller, seed=None, record=False, on_step=None):
+    """One episode of a controller (act(obs, info) -> (action, landing)).
+
+    -> (return, last info, trajectory rows (t, x, z, pitch) at 100 Hz from t = 0 if record).
+    on_step(info), if given, sees the info after the reset and after every step."""
     obs, info = env.reset(seed=seed)
     controller.reset()
-    info["pitch0"] = env.pitch0
-    total, traj = 0.0, []
+    total, traj, done = 0.0, [], False
     while True:
-        action, landing = controller.act(obs, info)
-        obs, reward, terminated, truncated, info = env.step(action, landing=landing)
-        info["pitch0"] = env.pitch0
-        total += reward
         if record:
             traj.append((env.t * POLICY_DT, info["pos"][0], info["pos"][2], info["pitch_unwrapped"]))
-        if terminated or truncated:
-            return total, info["metrics"], traj
+        if on_step is not None:
+            on_step(info)
+        if done:
+            return total, info, traj
+        action, landing = controller.act(obs, info)
+        obs, reward, terminated, truncated, info = env.step(action, landing=landing)
+        total += reward
+        done = terminated or truncated
 
 
 # --- command line --------------------------------------------------------------------------------

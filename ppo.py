@@ -235,7 +235,6 @@ class RolloutWorker:
 
     def _new_episode(self):
         self.obs, self.info = self.env.reset()
-        self.info["pitch0"] = self.env.pitch0
         self.teacher.reset()
         self.ep_return, self.ep_terms = 0.0, {}
 
@@ -271,7 +270,6 @@ class RolloutWorker:
             for k, v in info["terms"].items():
                 self.ep_terms[k] = self.ep_terms.get(k, 0.0) + v
             self.obs, self.info = obs, info
-            self.info["pitch0"] = self.env.pitch0
             if truncated:
                 out["trunc_values"][t] = np_forward(critic, np.clip((obs - mean) / std, -10, 10))[0]
             if terminated or truncated:

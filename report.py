@@ -119,6 +119,14 @@ def results_md(data):
     return "\n".join(lines) + "\n"
 
 
+def save_figure(fig, fig_dir, name):
+    path = os.path.join(fig_dir, name)
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
 def plot_learning_curves(data, fig_dir):
     paths = []
     for name, entry in data.items():
@@ -141,11 +149,7 @@ def plot_learning_curves(data, fig_dir):
             axes[1].set(title="stage 2 (PPO: imitation, then dense)", xlabel="env steps [M]", ylabel="episode return")
         else:
             axes[1].axis("off")
-        fig.tight_layout()
-        path = os.path.join(fig_dir, f"learning_{name}.png")
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(save_figure(fig, fig_dir, f"learning_{name}.png"))
     return paths
 
 
@@ -170,11 +174,7 @@ def plot_trajectories(data, fig_dir):
             continue
         ax.set(title=f"{task}: trunk trajectory (first evaluation episode)", xlabel="x [m]", ylabel="z [m]")
         ax.legend(fontsize=7)
-        fig.tight_layout()
-        path = os.path.join(fig_dir, f"trajectory_{task}.png")
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
-        paths.append(path)
+        paths.append(save_figure(fig, fig_dir, f"trajectory_{task}.png"))
     return paths
 
 
@@ -188,11 +188,7 @@ def plot_linear_vs_mlp(data, fig_dir):
     ax.set(title="ARS on jump in place, springs: policy class (paper Fig. 6)", xlabel="env steps [M]",
            ylabel="mean perturbation return")
     ax.legend()
-    fig.tight_layout()
-    path = os.path.join(fig_dir, "ars_linear_vs_mlp.png")
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, fig_dir, "ars_linear_vs_mlp.png")]
 
 
 def main(argv=None):

@@ -75,8 +75,8 @@ STAGE2.update({
         a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)
         a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
         a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
-        w_j=0.05, l_j=0.5, good=0.5,  # r_j per landed jump with p_sj >= good (chosen here)
-        **{k: STAGE1["pronk"][k] for k in ("w_h", "w_d")}, jump_h_max=0.45, jump_d_max=0.6,
+        w_j=0.05, l_j=0.5, good=0.5,  # r_j per landed jump with p_sj >= good (chosen here);
+        # p_sj itself is stage 1's (STAGE1["pronk"]: w_h, h_max, w_d, d_max)
     ),
     "backflip": dict(
         a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
@@ -176,20 +176,18 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), j
     if task not in STAGE1:
         raise ValueError(f"no stage-1 reward for task {task!r}; known: {sorted(STAGE1)}")
     c = STAGE1[task]
-    h_n = normalise(rise, c.get("h_max", 1.0))
     if task == "jump_in_place":
         # not in the paper: the drift enters the kernel in metres, as the authors' code did,
         # because Table IV gives no d_max for jumping in place.
+        h_n = normalise(rise, c["h_max"])
         terms = {"r_end": r_end_jip(h_n, theta_bar, drift, c), "r_bonus": r_bonus_jip(h_n, early, c)}
     elif task == "jump_forward":
-        d_n = normalise(forward, c["d_max"])
+        h_n, d_n = normalise(rise, c["h_max"]), normalise(forward, c["d_max"])
         terms = {"r_end": r_end_jf(h_n, theta_bar, d_n, c), "r_bonus": r_bonus_jf(h_n, d_n, early, c)}
     elif task == "pronk":
         terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
-    elif task == "backflip":
+    else:  # backflip
         terms = stage1_reward_backflip(max_z, back_pitch, early, c)
-    else:
-        raise ValueError(f"no stage-1 reward for task {task!r}; known: {sorted(STAGE1)}")
     return sum(terms.values()), terms
 
 
@@ -241,7 +239,7 @@ def r_p(energy, c):
 
 def r_j(p_jumps, c):
     """w_j p_avg [g_s(S(p_j)) + l_j], paid when a jump lands; w_j = 0 if that jump is below `good`.
-    g_s here rewards evenly sized jumps: a_s-free form S itself, S in [0, 1]."""
+    g_s is taken as the identity on S in [0, 1] (the paper gives no constants): even jumps pay more."""
     if not p_jumps or p_jumps[-1] < c["good"]:
         return 0.0
     return c["w_j"] * float(np.mean(p_jumps)) * (jump_entropy(p_jumps) + c["l_j"])
@@ -274,11 +272,9 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
         return sum(terms.values()), terms
     terms["r_theta"] = r_theta(theta, c)
     if task == "pronk":
-        p = [] if landed_jumps is None else [
-            c["w_h"] * normalise(hh, c["jump_h_max"]) + c["w_d"] * normalise(dd, c["jump_d_max"])
-            for hh, dd in landed_jumps]
         terms["r_p"] = r_p(energy, c)
-        terms["r_j"] = r_j(p, c) if landed_jumps is not None else 0.0
+        terms["r_j"] = 0.0 if landed_jumps is None else r_j(
+            [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps], c)
         return sum(terms.values()), terms
     if task == "jump_in_place":
         terms["r_d"] = r_d_jip(drift, c)

@@ -378,11 +378,11 @@ def test_behaviour_selector_phases():
     params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.full(6, 0.5),
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
     obs = np.zeros(OBS_DIM)
-    stand = {"vel": (0, 0, 0.0), "feet_in_contact": 4, "pitch_unwrapped": 0.0}
-    shuffle = {"vel": (0, 0, 0.3), "feet_in_contact": 0, "pitch_unwrapped": 0.0}  # slow: no flight
-    rising = {"vel": (0, 0, 2.0), "feet_in_contact": 0, "pitch_unwrapped": 0.0}
-    falling = {"vel": (0, 0, -1.0), "feet_in_contact": 0, "pitch_unwrapped": 0.0}
-    touch = {"vel": (0, 0, -1.0), "feet_in_contact": 2, "pitch_unwrapped": 0.0}
+    stand = {"vel": (0, 0, 0.0), "feet_in_contact": 4, "pitch_unwrapped": 0.0, "pitch0": 0.0}
+    shuffle = {"vel": (0, 0, 0.3), "feet_in_contact": 0, "pitch_unwrapped": 0.0, "pitch0": 0.0}  # slow: no flight
+    rising = {"vel": (0, 0, 2.0), "feet_in_contact": 0, "pitch_unwrapped": 0.0, "pitch0": 0.0}
+    falling = {"vel": (0, 0, -1.0), "feet_in_contact": 0, "pitch_unwrapped": 0.0, "pitch0": 0.0}
+    touch = {"vel": (0, 0, -1.0), "feet_in_contact": 2, "pitch_unwrapped": 0.0, "pitch0": 0.0}
 
     ctrl = go1_env.Stage1Controller(params, home, "jump_in_place")
     a, landing = ctrl.act(obs, stand)
