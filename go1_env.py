@@ -15,7 +15,11 @@ Observation (Sec. III-A), 15-D, 16-D with the flight flag:
 h: trunk-origin height [m]; hdot: its vertical velocity [m/s]; theta: pitch [rad], the angle of
 the trunk x-axis in the world x-z plane, unwrapped over the episode (positive = nose down, so a
 back-flip turns it towards -2 pi); q_bar, qdot_bar: left/right average per joint in the order
-(front hip, thigh, calf, rear hip, thigh, calf), the left hip's sign flipped; b: 1 in flight.
+(front hip, thigh, calf, rear hip, thigh, calf), the left hip's sign flipped; b: the flight flag. For the single jumps b latches to 1 at take-off
+(all feet off, hdot > FLIGHT_MIN_HDOT: the behaviour selector's flight guard) and stays 1 through
+flight and landing, i.e. b = "the selector has left its take-off phase". Read as "airborne now",
+the standing robot before the jump and after landing would look the same, and a network that
+imitates stage 1 learns to stand still (measured: it never took off). Pronk: b = airborne now.
 
 Action (Sec. III-B), 6-D [front hip, thigh, calf, rear hip, thigh, calf] in [-1, 1], mapped
 linearly to joint targets; the left legs copy the right ones with the hip negated.
@@ -386,6 +390,7 @@ class Go1Env:
         self.m_max_back_pitch = 0.0
         self.m_landing_force = 0.0
         self.in_flight = False
+        self.took_off = False  # the flight flag's latch (single jumps)
         self.flight_start_t = 0.0
         self.flight_start_x = 0.0
         self.flight_apex = 0.0
@@ -524,7 +529,12 @@ class Go1Env:
         if self.obs_noise:
             obs[:OBS_DIM] += self.rng.normal(0.0, OBS_NOISE_STD)
         if self.flight_flag:
-            obs[OBS_FLIGHT] = float(self.n_contact == 0)
+            airborne = self.n_contact == 0
+            if self.task_name == "pronk":  # repeated jumps: b marks the current flight
+                obs[OBS_FLIGHT] = float(airborne)
+            else:  # one jump: b latches at take-off (the selector's flight guard) to the end
+                self.took_off = self.took_off or (airborne and vel[2] > FLIGHT_MIN_HDOT)
+                obs[OBS_FLIGHT] = float(self.took_off)
         self._vz = vel[2]
         return obs
 

@@ -58,9 +58,10 @@ class Config:
     imitation_steps: int = 1_000_000  # budget of the imitation phase [env steps]
     imitation_target: float = 0.1  # end imitation when mean ||mu(s) - a_ars|| is below this
     finetune_steps: int = 2_000_000  # budget of the dense-reward phase [env steps]
-    bc_steps: int = 0  # not in the paper: behaviour cloning on this many stage-1 steps first (0 = off)
-    bc_epochs: int = 30  # passes of supervised regression mu(s) -> a_ars over the cloning data
-    bc_noise: float = 0.1  # std of noise added to the executed stage-1 actions while cloning (DART)
+    bc_steps: int = 0  # not in the paper: behaviour cloning on this many env steps first (0 = off)
+    bc_rounds: int = 5  # cloning rounds: the first driven by stage 1, the rest by the network (DAgger)
+    bc_epochs: int = 10  # passes of supervised regression mu(s) -> a_ars over the data, per round
+    bc_noise: float = 0.1  # std of noise added to the executed actions while cloning (DART)
     rollout_steps: int = 4096  # transitions per update, all workers together
     minibatch: int = 128
     epochs: int = 10
@@ -99,6 +100,8 @@ def validate(cfg):
         raise ValueError("--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file")
     if cfg.bc_steps < 0 or cfg.bc_epochs < 0 or cfg.bc_noise < 0:
         raise ValueError("--bc-steps, --bc-epochs and --bc-noise must be zero or positive")
+    if cfg.bc_rounds < 1:
+        raise ValueError(f"--bc-rounds must be at least 1, got {cfg.bc_rounds}")
     for name in ("rollout_steps", "minibatch", "epochs"):
         if getattr(cfg, name) <= 0:
             raise ValueError(f"--{name.replace('_', '-')} must be positive, got {getattr(cfg, name)}")
@@ -258,6 +261,8 @@ class RolloutWorker:
                 # with a little noise so that the data also covers states just off its path (DART)
                 mu = a_ars.copy()
                 a = a_ars + self.cfg["bc_noise"] * self.rng.standard_normal(ACT_DIM)
+            elif phase == "student":  # DAgger rounds: the network acts, stage 1 only labels
+                a = mu + self.cfg["bc_noise"] * self.rng.standard_normal(ACT_DIM)
             a_env = np.clip(a, -1.0, 1.0)
             obs, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             r = rewards.r_imitation(a_env, a_ars, self.cfg["w_a"], self.cfg["w_b"]) if phase == "imitation" else r_env
@@ -439,30 +444,46 @@ PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", "
 
 
 def behaviour_cloning(cfg, model, norm, pool, n_workers, rng):
-    """Not in the paper (an option): regress the actor's mean onto the stage-1 controller's
-    actions along its own trajectories before the imitation phase."""
+    """Not in the paper (an option): supervised regression of the actor's mean onto the stage-1
+    controller's actions, in rounds (DAgger, Ross et al. 2011). Round 1 lets stage 1 drive; later
+    rounds let the network drive while stage 1, run alongside, labels the states it reaches; each
+    round refits on all data so far. Both add bc_noise to the executed actions (DART).
+
+    Why the later rounds matter: stage 1 starts with its filter at the homing action, so on its
+    own trajectories the standing robot is labelled "homing". A network cloned from those alone
+    stands still for ever (measured). In the network's own standing states the filter has settled
+    at the policy's crouch command, and that label makes it move."""
     t0 = time.time()
-    parts = pool.collect(math.ceil(cfg.bc_steps / n_workers), numpy_weights(model.actor),
-                         numpy_weights(model.critic), model.log_std.detach().numpy().copy(),
-                         norm.mean.copy(), norm.std.copy(), "teacher")
-    raw = np.concatenate([p["obs_raw"] for p in parts])
-    norm.update(raw)
-    obs = torch.as_tensor(norm(raw), dtype=torch.float32)
-    target = torch.as_tensor(np.concatenate([p["a_ars"] for p in parts]), dtype=torch.float32)
-    assert obs.shape[0] == target.shape[0]
+    raws, targets = [], []
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
-    for epoch in range(cfg.bc_epochs):
-        perm = rng.permutation(obs.shape[0])
-        for i in range(0, len(perm), cfg.minibatch):
-            idx = torch.as_tensor(perm[i:i + cfg.minibatch])
-            loss = ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean()
-            bc_opt.zero_grad()
-            loss.backward()
-            bc_opt.step()
-    with torch.no_grad():
-        err = (model.actor(obs).clamp(-1, 1) - target).norm(dim=-1).mean().item()
-    print(f"behaviour cloning: {obs.shape[0]} stage-1 steps, {cfg.bc_epochs} epochs, action error {err:.3f}, "
-          f"{time.time() - t0:.0f} s", flush=True)
+    per_round = math.ceil(cfg.bc_steps / cfg.bc_rounds / n_workers)
+    for k in range(cfg.bc_rounds):
+        parts = pool.collect(per_round, numpy_weights(model.actor), numpy_weights(model.critic),
+                             model.log_std.detach().numpy().copy(), norm.mean.copy(), norm.std.copy(),
+                             "teacher" if k == 0 else "student")
+        raw = np.concatenate([p["obs_raw"] for p in parts])
+        raws.append(raw)
+        targets.append(np.concatenate([p["a_ars"] for p in parts]))
+        norm.update(raw)
+        obs = torch.as_tensor(norm(np.concatenate(raws)), dtype=torch.float32)
+        target = torch.as_tensor(np.concatenate(targets), dtype=torch.float32)
+        assert obs.shape == (target.shape[0], OBS_DIM_FLIGHT)
+        for epoch in range(cfg.bc_epochs):
+            perm = rng.permutation(obs.shape[0])
+            for i in range(0, len(perm), cfg.minibatch):
+                idx = torch.as_tensor(perm[i:i + cfg.minibatch])
+                loss = ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean()
+                bc_opt.zero_grad()
+                loss.backward()
+                bc_opt.step()
+        with torch.no_grad():
+            err = (model.actor(obs).clamp(-1, 1) - target).norm(dim=-1).mean().item()
+        eps = [e for p in parts for e in p["episodes"]]
+        who = "stage 1" if k == 0 else "network"
+        jumps = (f", {who} drove: h {np.mean([e['max_height'] for e in eps]):.3f} m, "
+                 f"ok {np.mean([e['success'] for e in eps]):.0%}") if eps else ""
+        print(f"behaviour cloning round {k + 1}/{cfg.bc_rounds}: {obs.shape[0]} steps, action error {err:.3f}"
+              f"{jumps}, {time.time() - t0:.0f} s", flush=True)
 
 
 def train(cfg):

@@ -130,6 +130,29 @@ def test_observation_layout_and_averaging():
         env.close()
 
 
+def test_flight_flag_latches_at_take_off_for_single_jumps():
+    """b is 0 while crouching, turns 1 at take-off and stays 1 after landing (jumps);
+    for the pronk it follows the feet."""
+    crouch = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])
+    extend = np.array([0.0, -1.0, 1.0, 0.0, -1.0, 1.0])
+    for task in ("jump_in_place", "pronk"):
+        env = Go1Env(task, obs_noise=False, flight_flag=True)
+        env.reset()
+        flags, airborne = [], []
+        for k in range(150):
+            a = crouch if k < 50 else extend if k < 75 else env.home_action
+            obs, _, term, trunc, info = env.step(a)
+            flags.append(obs[go1_env.OBS_FLIGHT])
+            airborne.append(info["feet_in_contact"] == 0)
+        env.close()
+        assert any(airborne) and not airborne[-1]
+        if task == "pronk":
+            assert flags == [float(x) for x in airborne]
+        else:  # the fast crouch lifts the feet for a moment, but that is no take-off
+            assert not any(flags[:50]) and any(airborne[:50])
+            assert all(flags[flags.index(1.0):])
+
+
 def test_observation_noise_is_seeded():
     def trace(seed):
         env = Go1Env("jump_in_place", seed=seed)
