@@ -15,6 +15,7 @@ import os
 import sys
 
 import matplotlib
+import numpy as np
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -53,16 +54,20 @@ def collect(results_dir):
             entry[stage] = json.load(open(path)) if os.path.isfile(path) else None
             entry[f"progress_{stage}"] = read_csv(os.path.join(d, f"{stage}_progress.csv"))
         entry["progress_mlp"] = read_csv(os.path.join(d, "stage1_mlp_progress.csv"))
+        for stage in ("stage1", "stage2"):
+            path = os.path.join(d, f"{stage}_config.json")
+            entry[f"config_{stage}"] = json.load(open(path)) if os.path.isfile(path) else {}
         if entry["stage1"] or entry["stage2"] or entry["progress_stage1"]:
             out[os.path.basename(d)] = entry
     return out
 
 
-def budget(rows):
+def budget(rows, config=None):
     if not rows:
         return "-"
     last = rows[-1]
-    return f"{int(float(last['env_steps'])) / 1e6:.2f} M steps, {float(last['wall_time']) / 60:.1f} min"
+    workers = f" ({config['workers']} worker{'s' if config['workers'] != 1 else ''})" if config and "workers" in config else ""
+    return f"{int(float(last['env_steps'])) / 1e6:.2f} M steps, {float(last['wall_time']) / 60:.1f} min{workers}"
 
 
 def time_to_90(rows, key="mean_return", window=5):
@@ -77,6 +82,20 @@ def time_to_90(rows, key="mean_return", window=5):
             r = [r for r in rows if r.get(key) not in (None, "")][i]
             return int(float(r["env_steps"])), float(r["wall_time"]) / 60
     return None
+
+
+def pronk_stats(episodes):
+    """Per-episode jump figures, as 'mean ± std' over episodes ('-' where no episode has them)."""
+    flight, travel, spread = [], [], []
+    for e in episodes:
+        d, apex = e.get("jump_distances") or [], e.get("apex_heights") or []
+        if d:
+            flight.append(sum(d) / len(d))
+            travel.append(e["distance"] / len(d))
+        if len(apex) >= 4:
+            spread.append(float(np.std(apex[2:])))
+    stat = lambda v: fmt({"mean": float(np.mean(v)), "std": float(np.std(v))}) if v else "-"  # noqa: E731
+    return {"flight_distance": stat(flight), "travel": stat(travel), "apex_spread": stat(spread)}
 
 
 def results_md(data):
@@ -101,21 +120,30 @@ def results_md(data):
                          f"{s['success']['mean']:.0%} | {' | '.join(pcol)} |")
     extra = [n for n in data if n.startswith(("pronk", "backflip"))]
     if extra:
-        lines += ["", "| motion | stage | jumps | rotation [rad] | success |", "|---|---|---|---|---|"]
+        lines += ["", "Pronk and back-flip: flight distance is the mean over an episode's jumps of the travel "
+                  "from take-off to touchdown; travel per jump is the episode's forward distance over its "
+                  "jumps; apex spread is the standard deviation of the apex heights of the third and later "
+                  "jumps (the limit cycle); rotation is the total pitch change (a back-flip turns it towards "
+                  "-2 pi).", "",
+                  "| motion | stage | episodes | jumps | flight distance [m] | travel per jump [m] | "
+                  "apex spread [m] | rotation [rad] | success |", "|---|---|---|---|---|---|---|---|---|"]
         for name in extra:
             for stage in ("stage1", "stage2"):
                 rep = data[name][stage]
                 if rep:
-                    s = rep["summary"]
-                    lines.append(f"| {name} | {stage[-1]} | {fmt(s['jumps'], 1)} | {fmt(s['rotation'])} | "
-                                 f"{s['success']['mean']:.0%} |")
-    lines += ["", "Training budget (environment steps, wall time on 2 cores):", "",
+                    s, p = rep["summary"], pronk_stats(rep["episodes"])
+                    lines.append(f"| {name} | {stage[-1]} | {len(rep['episodes'])} | {fmt(s['jumps'], 1)} | "
+                                 f"{p['flight_distance']} | {p['travel']} | {p['apex_spread']} | "
+                                 f"{fmt(s['rotation'])} | {s['success']['mean']:.0%} |")
+    lines += ["", "Training budget (environment steps, wall time on a 2-core machine, and the rollout workers "
+              "where known: a run's learning curve is the same for any number of workers, only its wall "
+              "time changes; one-worker runs shared the machine with a second run):", "",
               "| motion | stage 1 | stage 1 reaches 90 % of its final return | stage 2 |", "|---|---|---|---|"]
     for name in sorted(data, key=lambda n: ORDER.index(n) if n in ORDER else 99):
         t90 = time_to_90(data[name]["progress_stage1"])
         t90 = f"{t90[0] / 1e6:.2f} M steps, {t90[1]:.1f} min" if t90 else "-"
-        lines.append(f"| {name} | {budget(data[name]['progress_stage1'])} | {t90} | "
-                     f"{budget(data[name]['progress_stage2'])} |")
+        lines.append(f"| {name} | {budget(data[name]['progress_stage1'], data[name]['config_stage1'])} | {t90} | "
+                     f"{budget(data[name]['progress_stage2'], data[name]['config_stage2'])} |")
     return "\n".join(lines) + "\n"
 
 
@@ -191,6 +219,28 @@ def plot_linear_vs_mlp(data, fig_dir):
     return [save_figure(fig, fig_dir, "ars_linear_vs_mlp.png")]
 
 
+def plot_pronk_cycle(data, fig_dir):
+    """Paper Fig. 5: trunk height and pitch against their rates, one colour per second, converging."""
+    entry = data.get("pronk_springs")
+    rep = entry and (entry["stage2"] or entry["stage1"])
+    if not rep:
+        return []
+    traj = np.array(rep["episodes"][0]["trajectory"])
+    t, z, pitch = traj[:, 0], traj[:, 2], traj[:, 3]
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+    for ax, y, label in ((axes[0], z, "height z [m]"), (axes[1], pitch, "pitch [rad]")):
+        rate = np.gradient(y, t)
+        sc = ax.scatter(y, rate, c=t, s=3, cmap="viridis")
+        ax.set(xlabel=label, ylabel="rate [1/s]" if ax is axes[1] else "rate [m/s]")
+    fig.colorbar(sc, ax=axes, label="t [s]")
+    axes[0].set_title(f"pronk, stage {rep['stage']}: height", fontsize=9)
+    axes[1].set_title("pitch (first evaluation episode)", fontsize=9)
+    path = os.path.join(fig_dir, "pronk_limit_cycle.png")
+    fig.savefig(path, dpi=90, bbox_inches="tight")
+    plt.close(fig)
+    return [path]
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description="Write RESULTS.md and figures from a results folder.")
     parser.add_argument("results_dir")
@@ -205,6 +255,7 @@ def main(argv=None):
     fig_dir = os.path.join(args.results_dir, "figures")
     os.makedirs(fig_dir, exist_ok=True)
     figs = plot_learning_curves(data, fig_dir) + plot_trajectories(data, fig_dir) + plot_linear_vs_mlp(data, fig_dir)
+    figs += plot_pronk_cycle(data, fig_dir)
     figs += sorted(glob.glob(os.path.join(fig_dir, "*.gif"))) + sorted(glob.glob(os.path.join(fig_dir, "*_strip.png")))
     md = results_md(data)
     if figs:

@@ -47,6 +47,7 @@ stage1() {  # stage1 TASK ROBOT STEPS [extra flags]
   mkdir -p "$RESULTS_DIR/${task}_${robot}"
   cp "$dir/policy.npz" "$RESULTS_DIR/${task}_${robot}/stage1.npz"
   cp "$dir/progress.csv" "$RESULTS_DIR/${task}_${robot}/stage1_progress.csv"
+  cp "$dir/config.json" "$RESULTS_DIR/${task}_${robot}/stage1_config.json"
 }
 
 if want stage1; then
@@ -91,6 +92,7 @@ stage2() {  # stage2 TASK ROBOT IMITATION_STEPS FINETUNE_STEPS [extra flags]
     --run-dir "$dir" $resume $(overwrite) "$@"
   cp "$dir/policy.pt" "$RESULTS_DIR/${task}_${robot}/stage2.pt"
   cp "$dir/progress.csv" "$RESULTS_DIR/${task}_${robot}/stage2_progress.csv"
+  cp "$dir/config.json" "$RESULTS_DIR/${task}_${robot}/stage2_config.json"
 }
 
 if want stage2; then

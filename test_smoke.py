@@ -666,7 +666,10 @@ def test_run_all_smoke(tmp_path):
         assert (res / "figures" / f"learning_{name}.png").is_file()
     assert (res / "figures" / "ars_linear_vs_mlp.png").is_file()
     assert (res / "figures" / "trajectory_jump_forward.png").is_file()
+    assert (res / "figures" / "pronk_limit_cycle.png").is_file()
+    assert (res / "backflip_rigid" / "eval_stage1.json").is_file()
     md = (res / "RESULTS.md").read_text()
+    assert "| pronk_springs | 1 |" in md and "apex spread" in md
     # RESULTS.md's numbers are the evaluation JSON's
     rep = json.load(open(res / "jump_forward_rigid" / "eval_stage2.json"))
     s = rep["summary"]["max_height"]
