@@ -313,6 +313,10 @@ class Go1Env:
         p.changeDynamics(self.plane, -1, lateralFriction=rand["friction"])
         self.springs.set_params(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
         if rand["payload_mass"] > 0.0:
+            # Known problem (measured): the fixed constraint changes the robot's dynamics by
+            # itself; a policy trained on randomised robots fails on the nominal one but succeeds
+            # on it with a 10 g payload. The payload belongs in the trunk's own mass, centre of
+            # mass and inertia instead.
             offset = [rand["payload_x"], 0.0, rand["payload_z"]]
             start = [a + b for a, b in zip(p.getBasePositionAndOrientation(self.robot_id)[0], offset)]
             shape = p.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.03] * 3, rgbaColor=[0.2, 0.2, 0.8, 1])

@@ -28,7 +28,8 @@ PAPER = {
     ("jump_forward", "rigid"): {"max_height": (0.995, 0.002), "distance": (1.057, 0.019), "landing_force": (800, 369)},
 }
 ORDER = ["jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
-         "pronk_springs", "backflip_springs", "backflip_rigid"]
+         "pronk_springs", "backflip_springs", "backflip_rigid", "jump_in_place_springs_rand",
+         "jump_forward_springs_rand"]
 
 
 def read_csv(path):
@@ -52,12 +53,14 @@ def collect(results_dir):
         for stage in ("stage1", "stage2"):
             path = os.path.join(d, f"eval_{stage}.json")
             entry[stage] = json.load(open(path)) if os.path.isfile(path) else None
+            path = os.path.join(d, f"eval_{stage}_rand.json")  # on randomised robots
+            entry[f"rand_{stage}"] = json.load(open(path)) if os.path.isfile(path) else None
             entry[f"progress_{stage}"] = read_csv(os.path.join(d, f"{stage}_progress.csv"))
         entry["progress_mlp"] = read_csv(os.path.join(d, "stage1_mlp_progress.csv"))
         for stage in ("stage1", "stage2"):
             path = os.path.join(d, f"{stage}_config.json")
             entry[f"config_{stage}"] = json.load(open(path)) if os.path.isfile(path) else {}
-        if entry["stage1"] or entry["stage2"] or entry["progress_stage1"]:
+        if entry["stage1"] or entry["stage2"] or entry["progress_stage1"] or entry["rand_stage1"]:
             out[os.path.basename(d)] = entry
     return out
 
@@ -115,7 +118,8 @@ def results_md(data):
             paper = PAPER.get((rep["task"], rep["robot"]), {})
             pcol = [f"{paper[k][0]:.3f} ± {paper[k][1]:.3f}" if k in paper else "-" for k in ("max_height", "distance")]
             pcol.append(f"{paper['landing_force'][0]} ± {paper['landing_force'][1]}" if paper else "-")
-            lines.append(f"| {rep['task']} | {rep['robot']} | {stage[-1]} | {len(rep['episodes'])} | "
+            motion = rep["task"] + (" (trained on randomised robots)" if name.endswith("_rand") else "")
+            lines.append(f"| {motion} | {rep['robot']} | {stage[-1]} | {len(rep['episodes'])} | "
                          f"{fmt(s['max_height'])} | {fmt(s['distance'])} | {fmt(s['landing_force'], 0)} | "
                          f"{s['success']['mean']:.0%} | {' | '.join(pcol)} |")
     extra = [n for n in data if n.startswith(("pronk", "backflip"))]
@@ -135,6 +139,7 @@ def results_md(data):
                     lines.append(f"| {name} | {stage[-1]} | {len(rep['episodes'])} | {fmt(s['jumps'], 1)} | "
                                  f"{p['flight_distance']} | {p['travel']} | {p['apex_spread']} | "
                                  f"{fmt(s['rotation'])} | {s['success']['mean']:.0%} |")
+    lines += randomised_md(data)
     lines += ["", "Training budget (environment steps, wall time on a 2-core machine, and the rollout workers "
               "where known: a run's learning curve is the same for any number of workers, only its wall "
               "time changes; one-worker runs shared the machine with a second run):", "",
@@ -145,6 +150,55 @@ def results_md(data):
         lines.append(f"| {name} | {budget(data[name]['progress_stage1'], data[name]['config_stage1'])} | {t90} | "
                      f"{budget(data[name]['progress_stage2'], data[name]['config_stage2'])} |")
     return "\n".join(lines) + "\n"
+
+
+RAND_ROWS = (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),
+             ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2"))
+
+
+def randomised(data):
+    """-> {task: [(label, report)]}: the paper's Fig. 7 policies evaluated on randomised robots."""
+    out = {}
+    for task in ("jump_in_place", "jump_forward"):
+        rows = [(label, data.get(f"{task}_springs{suffix}", {}).get(key)) for label, suffix, key in RAND_ROWS]
+        rows = [(label, rep) for label, rep in rows if rep]
+        if rows:
+            out[task] = rows
+    return out
+
+
+def randomised_md(data):
+    table = randomised(data)
+    if not table:
+        return []
+    lines = ["", "Randomised robots (paper Table II ranges, a new robot every episode; paper Fig. 7): ARS and "
+             "ARS+DRL were trained on the nominal robot, ARS-r and ARS+DRL-r on randomised ones.", "",
+             "| motion | policy | episodes | success | max height [m] | distance [m] |", "|---|---|---|---|---|---|"]
+    for task, rows in table.items():
+        for label, rep in rows:
+            s = rep["summary"]
+            lines.append(f"| {task} | {label} | {len(rep['episodes'])} | {s['success']['mean']:.0%} | "
+                         f"{fmt(s['max_height'])} | {fmt(s['distance'])} |")
+    return lines
+
+
+def plot_randomised(data, fig_dir):
+    table = randomised(data)
+    if not table:
+        return []
+    fig, axes = plt.subplots(1, 2 * len(table), figsize=(4.2 * len(table) * 2 / 2, 3.2))
+    axes = np.atleast_1d(axes)
+    for i, (task, rows) in enumerate(table.items()):
+        labels = [label for label, _ in rows]
+        metric = "max_height" if task == "jump_in_place" else "distance"
+        axes[2 * i].bar(labels, [rep["summary"]["success"]["mean"] for _, rep in rows], color="tab:green")
+        axes[2 * i].set(title=f"{task}: success", ylim=(0, 1))
+        axes[2 * i + 1].bar(labels, [rep["summary"][metric]["mean"] for _, rep in rows],
+                            yerr=[rep["summary"][metric]["std"] for _, rep in rows], color="tab:orange")
+        axes[2 * i + 1].set(title=f"{task}: {metric.replace('_', ' ')} [m]")
+        for ax in axes[2 * i:2 * i + 2]:
+            ax.tick_params(axis="x", labelsize=7)
+    return [save_figure(fig, fig_dir, "randomisation.png")]
 
 
 def save_figure(fig, fig_dir, name):
@@ -255,7 +309,7 @@ def main(argv=None):
     fig_dir = os.path.join(args.results_dir, "figures")
     os.makedirs(fig_dir, exist_ok=True)
     figs = plot_learning_curves(data, fig_dir) + plot_trajectories(data, fig_dir) + plot_linear_vs_mlp(data, fig_dir)
-    figs += plot_pronk_cycle(data, fig_dir)
+    figs += plot_pronk_cycle(data, fig_dir) + plot_randomised(data, fig_dir)
     figs += sorted(glob.glob(os.path.join(fig_dir, "*.gif"))) + sorted(glob.glob(os.path.join(fig_dir, "*_strip.png")))
     md = results_md(data)
     if figs:

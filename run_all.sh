@@ -4,7 +4,7 @@
 #   bash run_all.sh                      # the full chain (hours on a 2-core machine)
 #   SMOKE=1 bash run_all.sh              # the same chain with tiny budgets (a few minutes)
 #   RESULTS_DIR=results bash run_all.sh  # write the final policies over the committed results/
-#   STAGES="stage1" bash run_all.sh      # only some sections: stage1 stage2 eval report
+#   STAGES="stage1" bash run_all.sh      # only some sections: stage1 stage2 rand eval report
 #
 # Training runs go to $RUN (runs/<date>/ by default); the final policy files and evaluation
 # reports are copied to $RESULTS_DIR ($RUN/results by default, never the committed results/
@@ -16,10 +16,12 @@ cd "$(dirname "$0")"
 SMOKE=${SMOKE:-0}
 RUN=${RUN:-runs/$(date +%Y%m%d_%H%M%S)}
 RESULTS_DIR=${RESULTS_DIR:-$RUN/results}
-STAGES=${STAGES:-"stage1 stage2 eval report"}
+STAGES=${STAGES:-"stage1 stage2 rand eval report"}
 EVAL_EPISODES=20
 EVAL_SEED=1000  # evaluation seeds 1000..1019: never used in training
-if [ "$SMOKE" = "1" ]; then EVAL_EPISODES=1; fi
+RAND_EPISODES=50
+RAND_SEED=5000  # randomised-robot evaluation seeds 5000..5049
+if [ "$SMOKE" = "1" ]; then EVAL_EPISODES=1; RAND_EPISODES=1; fi
 mkdir -p "$RUN" "$RESULTS_DIR"
 
 # budget N: N environment steps, or a token budget with SMOKE=1
@@ -36,36 +38,37 @@ overwrite() { if [ "$SMOKE" = "1" ]; then echo "--overwrite"; fi; }
 
 # --- stage 1: ARS from the sparse reward (ars.py) -----------------------------------------------
 # 16 directions, top 8: the reference's quick probe, more sample-efficient here than 40 / 30.
-stage1() {  # stage1 TASK ROBOT STEPS [extra flags]
-  local task=$1 robot=$2 steps=$3; shift 3
-  local dir="$RUN/${task}_${robot}/stage1"
-  if [ -f "$RESULTS_DIR/${task}_${robot}/stage1.npz" ] && [ "$SMOKE" != "1" ]; then
-    echo "= $RESULTS_DIR/${task}_${robot}/stage1.npz exists, skipping"; return; fi
+stage1_as() {  # stage1_as NAME TASK ROBOT STEPS [extra flags]: results in $RESULTS_DIR/NAME
+  local name=$1 task=$2 robot=$3 steps=$4; shift 4
+  local dir="$RUN/$name/stage1"
+  if [ -f "$RESULTS_DIR/$name/stage1.npz" ] && [ "$SMOKE" != "1" ]; then
+    echo "= $RESULTS_DIR/$name/stage1.npz exists, skipping"; return; fi
   local resume=""; if [ -f "$dir/checkpoint.npz" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
   run python ars.py --task "$task" --robot "$robot" --seed 1 --workers 2 --max-env-steps "$(budget "$steps")" \
     --run-dir "$dir" $resume $(overwrite) "$@"
-  mkdir -p "$RESULTS_DIR/${task}_${robot}"
-  cp "$dir/policy.npz" "$RESULTS_DIR/${task}_${robot}/stage1.npz"
-  cp "$dir/progress.csv" "$RESULTS_DIR/${task}_${robot}/stage1_progress.csv"
-  cp "$dir/config.json" "$RESULTS_DIR/${task}_${robot}/stage1_config.json"
+  mkdir -p "$RESULTS_DIR/$name"
+  cp "$dir/policy.npz" "$RESULTS_DIR/$name/stage1.npz"
+  cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage1_progress.csv"
+  cp "$dir/config.json" "$RESULTS_DIR/$name/stage1_config.json"
 }
+stage1() { stage1_as "${1}_${2}" "$@"; }  # stage1 TASK ROBOT STEPS [extra flags]
 
 if want stage1; then
-  # jump in place, springs: max height ~0.9-1.0 m, ~20 min
+  # jump in place, springs: 0.873 m, 100 % (target 0.90 m), ~19 min
   stage1 jump_in_place springs 3000000 --n-directions 16 --n-top 8
-  # jump in place, rigid: ~20 min
+  # jump in place, rigid: 0.723 m, 95 %, ~17 min
   stage1 jump_in_place rigid 3000000 --n-directions 16 --n-top 8
   # jump forward, springs: 0.70 m, 95 % (seed 1 found only 0.19 m; 16 selection episodes), ~20 min
   stage1 jump_forward springs 3000000 --n-directions 16 --n-top 8 --seed 2 --select-episodes 16
-  # jump forward, rigid: ~20 min
+  # jump forward, rigid: 0.781 m, 95 %, ~17 min
   stage1 jump_forward rigid 3000000 --n-directions 16 --n-top 8
   # pronk and back-flip, springs: the same search with the Appendix-B rewards (their open
-  # constants are marked "chosen here" in rewards.py), 2 M steps, ~12 min each on 2 workers.
-  # pronk: ~12 jumps in 6 s, apex heights of jumps 3+ within ~0.01 m; back-flip: 45 % land a
-  # full 2 pi (the others over-rotate and touch down on a knee)
+  # constants are marked "chosen here" in rewards.py), 2 M steps, ~14 min each on 2 workers.
+  # pronk: 10.9 jumps in 6 s, 0.55 m per jump, apex heights of jumps 3+ within ~0.02 m, 95 %;
+  # back-flip: 45 % land a full turn (the others over-rotate and touch down on a knee)
   stage1 pronk springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
   stage1 backflip springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
-  # the back-flip without springs, same budget (the paper found it hardly possible)
+  # the back-flip without springs, same budget (the paper found it hardly possible): 30 %
   stage1 backflip rigid 2000000 --n-directions 16 --n-top 8 --select-episodes 16
 fi
 
@@ -111,12 +114,28 @@ if want stage2; then
   stage2 backflip springs 1000000 2000000 $bc
 fi
 
+# --- domain randomisation (paper Sec. IV-E, Table II): ARS-r, stage 1 retrained on random robots --------
+if want rand; then
+  # jump in place, springs, ~26 min on 2 workers (figures in README, randomised robots)
+  stage1_as jump_in_place_springs_rand jump_in_place springs 3000000 --n-directions 16 --n-top 8 --randomize
+  # jump forward, springs, the seed and selection of the nominal run, 2 M steps, ~19 min on 2 workers
+  stage1_as jump_forward_springs_rand jump_forward springs 2000000 --n-directions 16 --n-top 8 --seed 2 \
+    --select-episodes 16 --randomize
+fi
+
 # --- evaluation: 20 noisy episodes on unseen seeds (evaluate.py) ----------------------------------
 if want eval; then
   for f in "$RESULTS_DIR"/*/stage1.npz "$RESULTS_DIR"/*/stage2.pt; do
     [ -f "$f" ] || continue
     name=$(basename "$f"); name=${name%.*}
     run python evaluate.py "$f" --episodes "$EVAL_EPISODES" --seed "$EVAL_SEED" --json "$(dirname "$f")/eval_${name}.json"
+  done
+  # paper Fig. 7: the springs jumps, nominal and randomised training, on 50 randomised robots
+  for f in "$RESULTS_DIR"/jump_*_springs*/stage1.npz "$RESULTS_DIR"/jump_*_springs*/stage2.pt; do
+    [ -f "$f" ] || continue
+    name=$(basename "$f"); name=${name%.*}
+    run python evaluate.py "$f" --randomize --episodes "$RAND_EPISODES" --seed "$RAND_SEED" \
+      --json "$(dirname "$f")/eval_${name}_rand.json"
   done
 fi
 # --- report: RESULTS.md, figures, a GIF and a snapshot strip per motion (report.py, evaluate.py) -----

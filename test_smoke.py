@@ -670,6 +670,8 @@ def test_run_all_smoke(tmp_path):
     assert (res / "backflip_rigid" / "eval_stage1.json").is_file()
     md = (res / "RESULTS.md").read_text()
     assert "| pronk_springs | 1 |" in md and "apex spread" in md
+    assert (res / "figures" / "randomisation.png").is_file()
+    assert "| jump_forward | ARS-r | 1 |" in md and (res / "jump_in_place_springs_rand" / "stage1.npz").is_file()
     # RESULTS.md's numbers are the evaluation JSON's
     rep = json.load(open(res / "jump_forward_rigid" / "eval_stage2.json"))
     s = rep["summary"]["max_height"]
