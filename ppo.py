@@ -447,12 +447,11 @@ def behaviour_cloning(cfg, model, norm, pool, n_workers, rng):
     """Not in the paper (an option): supervised regression of the actor's mean onto the stage-1
     controller's actions, in rounds (DAgger, Ross et al. 2011). Round 1 lets stage 1 drive; later
     rounds let the network drive while stage 1, run alongside, labels the states it reaches; each
-    round refits on all data so far. Both add bc_noise to the executed actions (DART).
-
-    Why the later rounds matter: stage 1 starts with its filter at the homing action, so on its
-    own trajectories the standing robot is labelled "homing". A network cloned from those alone
-    stands still for ever (measured). In the network's own standing states the filter has settled
-    at the policy's crouch command, and that label makes it move."""
+    round refits on all data so far. Both add bc_noise to the executed actions (DART). The later
+    rounds label the states the network itself reaches, which stage 1's own runs never visit.
+    Measured on jump in place with springs: cloned with or without the later rounds, the network
+    crouches and jumps, but its deterministic policy lets a knee touch the ground in the crouch;
+    PPO's imitation and fine-tuning phases then make it land safely."""
     t0 = time.time()
     raws, targets = [], []
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
