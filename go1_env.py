@@ -15,9 +15,10 @@ Observation (Sec. III-A), 15-D, 16-D with the flight flag:
 h: trunk-origin height [m]; hdot: its vertical velocity [m/s]; theta: pitch [rad], the angle of
 the trunk x-axis in the world x-z plane, unwrapped over the episode (positive = nose down, so a
 back-flip turns it towards -2 pi); q_bar, qdot_bar: left/right average per joint in the order
-(front hip, thigh, calf, rear hip, thigh, calf), the left hip's sign flipped; b: the flight flag. For the single jumps b latches to 1 at take-off
-(all feet off, hdot > FLIGHT_MIN_HDOT: the behaviour selector's flight guard) and stays 1 through
-flight and landing, i.e. b = "the selector has left its take-off phase". Read as "airborne now",
+(front hip, thigh, calf, rear hip, thigh, calf), the left hip's sign flipped; b: the flight flag.
+For the single jumps b latches to 1 at take-off (all feet off, hdot > FLIGHT_MIN_HDOT: the
+behaviour selector's flight guard) and stays 1 through flight and landing, i.e. b = "the
+selector has left its take-off phase". Read as "airborne now",
 the standing robot before the jump and after landing would look the same, and a network that
 imitates stage 1 learns to stand still (measured: it never took off). Pronk: b = airborne now.
 

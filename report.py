@@ -56,20 +56,20 @@ def collect(results_dir):
             path = os.path.join(d, f"eval_{stage}_rand.json")  # on randomised robots
             entry[f"rand_{stage}"] = json.load(open(path)) if os.path.isfile(path) else None
             entry[f"progress_{stage}"] = read_csv(os.path.join(d, f"{stage}_progress.csv"))
-        entry["progress_mlp"] = read_csv(os.path.join(d, "stage1_mlp_progress.csv"))
-        for stage in ("stage1", "stage2"):
             path = os.path.join(d, f"{stage}_config.json")
             entry[f"config_{stage}"] = json.load(open(path)) if os.path.isfile(path) else {}
+        entry["progress_mlp"] = read_csv(os.path.join(d, "stage1_mlp_progress.csv"))
         if entry["stage1"] or entry["stage2"] or entry["progress_stage1"] or entry["rand_stage1"]:
             out[os.path.basename(d)] = entry
     return out
 
 
-def budget(rows, config=None):
+def budget(rows, config):
     if not rows:
         return "-"
     last = rows[-1]
-    workers = f" ({config['workers']} worker{'s' if config['workers'] != 1 else ''})" if config and "workers" in config else ""
+    n = config.get("workers")
+    workers = "" if n is None else " (1 worker)" if n == 1 else f" ({n} workers)"
     return f"{int(float(last['env_steps'])) / 1e6:.2f} M steps, {float(last['wall_time']) / 60:.1f} min{workers}"
 
 
@@ -186,7 +186,7 @@ def plot_randomised(data, fig_dir):
     table = randomised(data)
     if not table:
         return []
-    fig, axes = plt.subplots(1, 2 * len(table), figsize=(4.2 * len(table) * 2 / 2, 3.2))
+    fig, axes = plt.subplots(1, 2 * len(table), figsize=(4.2 * len(table), 3.2))
     axes = np.atleast_1d(axes)
     for i, (task, rows) in enumerate(table.items()):
         labels = [label for label, _ in rows]
