@@ -47,6 +47,7 @@ import json
 import math
 import os
 import sys
+import tempfile
 import time
 from dataclasses import dataclass
 
@@ -130,13 +131,14 @@ MIN_FLIGHT_RISE = 0.02  # [m]
 # --- domain randomisation (paper Table II, reference sec. 2): (nominal, low, high) per quantity --
 RANDOMIZATION = {
     "leg_mass_scale": (1.0, 0.8, 1.2),  # every leg link's mass (and inertia), drawn per link
-    "payload_mass": (0.0, 0.0, 4.0),  # [kg] added mass rigidly fixed to the trunk
+    "payload_mass": (0.0, 0.0, 4.0),  # [kg] added mass, a fixed link on the trunk
     "payload_x": (0.0, -0.2, 0.2),  # [m] its offset from the trunk origin
     "payload_z": (0.0, -0.2, 0.2),  # [m]
     "spring_k_scale": (1.0, 0.7, 1.3),  # spring stiffness
     "spring_c_scale": (1.0, 0.7, 1.3),  # spring damping
     "friction": (1.0, 0.5, 1.0),  # ground lateral friction
 }
+PAYLOAD_BOX = 0.06  # [m] side of the payload cube (its inertia and its picture in renders)
 
 
 def draw_randomization(rng, level=1.0, n_leg_links=16):
@@ -275,7 +277,7 @@ class Go1Env:
         # the contact pairs in the order the last episode made them, and episodes differ by 1e-5
         self.plane = p.loadURDF("plane.urdf")
         p.changeDynamics(self.plane, -1, lateralFriction=1.0)
-        self.robot_id = p.loadURDF(URDF_PATH, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
+        self.robot_id = self._load_robot(rand)
         names = {p.getJointInfo(self.robot_id, j)[1].decode(): j for j in range(p.getNumJoints(self.robot_id))}
         links = {p.getJointInfo(self.robot_id, j)[12].decode(): j for j in range(p.getNumJoints(self.robot_id))}
         self.joint_ids = [names[n] for n in JOINT_NAMES]
@@ -305,7 +307,42 @@ class Go1Env:
             self._physics_step(q_ref, self.kp, self.kd)
         self._state_id = p.saveState()
 
+    def _load_robot(self, rand):
+        """Load the Go1; a drawn payload rides on it as a fixed child link of the trunk.
+
+        A fixed link is part of the articulated body, so PyBullet treats trunk and payload as one
+        rigid body. (A separate body held by a fixed constraint does not: the constraint alone,
+        with a 10 g payload, changed how a stage-1 jump ended, from tilted to landed.) The trunk
+        keeps its own centre of mass, so h, x and pitch are measured as on the nominal robot.
+        """
+        p = self.p
+        if rand is None or rand["payload_mass"] <= 0.0:
+            return p.loadURDF(URDF_PATH, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
+        m, x, z = rand["payload_mass"], rand["payload_x"], rand["payload_z"]
+        side = PAYLOAD_BOX  # a cube: its inertia m side^2 / 6 about each axis
+        link = (f'  <joint name="payload_joint" type="fixed"><origin xyz="{x!r} 0 {z!r}" rpy="0 0 0"/>'
+                f'<parent link="trunk"/><child link="payload"/></joint>\n'
+                f'  <link name="payload"><inertial><origin xyz="0 0 0" rpy="0 0 0"/>'
+                f'<mass value="{m!r}"/><inertia ixx="{m * side**2 / 6!r}" ixy="0" ixz="0" '
+                f'iyy="{m * side**2 / 6!r}" iyz="0" izz="{m * side**2 / 6!r}"/></inertial>'
+                f'<visual><geometry><box size="{side} {side} {side}"/></geometry>'
+                f'<material name="black"/></visual></link>\n</robot>')
+        with open(URDF_PATH) as f:
+            text = f.read().replace("</robot>", link)
+        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="go1_payload_")
+        try:
+            with os.fdopen(fd, "w") as f:
+                f.write(text)
+            robot = p.loadURDF(path, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
+        finally:
+            os.unlink(path)
+        # without a collision shape PyBullet cannot derive the payload's inertia; set it
+        payload_link = p.getNumJoints(robot) - 1
+        p.changeDynamics(robot, payload_link, localInertiaDiagonal=[m * side**2 / 6] * 3)
+        return robot
+
     def _apply_randomization(self, rand):
+        """Leg masses, friction and springs; the payload was loaded with the robot."""
         p = self.p
         for link, scale in zip(range(p.getNumJoints(self.robot_id)), rand["leg_mass_scale"]):
             mass, _, inertia = p.getDynamicsInfo(self.robot_id, link)[:3]
@@ -313,24 +350,11 @@ class Go1Env:
                              localInertiaDiagonal=[i * scale for i in inertia])
         p.changeDynamics(self.plane, -1, lateralFriction=rand["friction"])
         self.springs.set_params(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
-        if rand["payload_mass"] > 0.0:
-            # Known problem (measured): the fixed constraint changes the robot's dynamics by
-            # itself; a policy trained on randomised robots fails on the nominal one but succeeds
-            # on it with a 10 g payload. The payload belongs in the trunk's own mass, centre of
-            # mass and inertia instead.
-            offset = [rand["payload_x"], 0.0, rand["payload_z"]]
-            start = [a + b for a, b in zip(p.getBasePositionAndOrientation(self.robot_id)[0], offset)]
-            shape = p.createVisualShape(pybullet.GEOM_BOX, halfExtents=[0.03] * 3, rgbaColor=[0.2, 0.2, 0.8, 1])
-            self.payload = p.createMultiBody(baseMass=rand["payload_mass"], baseVisualShapeIndex=shape,
-                                             basePosition=start)
-            p.createConstraint(self.robot_id, -1, self.payload, -1, pybullet.JOINT_FIXED, [0, 0, 0],
-                               parentFramePosition=offset, childFramePosition=[0, 0, 0])
 
     def total_mass(self):
+        """Robot mass [kg], a payload included (it is one of the robot's links)."""
         p = self.p
-        robot = sum(p.getDynamicsInfo(self.robot_id, link)[0] for link in range(-1, p.getNumJoints(self.robot_id)))
-        payload = self.rand["payload_mass"] if self.rand and self.rand["payload_mass"] > 0 else 0.0
-        return robot + payload
+        return sum(p.getDynamicsInfo(self.robot_id, link)[0] for link in range(-1, p.getNumJoints(self.robot_id)))
 
     def _physics_step(self, q_ref, kp, kd):
         """One 1 kHz step of torque PD + springs. Returns the applied torque, a list of 12 [N m].

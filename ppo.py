@@ -74,6 +74,8 @@ class Config:
     ent_coef: float = 0.0
     max_grad_norm: float = 0.5
     log_std_init: float = -1.0  # initial log std of the Gaussian policy (std 0.37)
+    critic_privileged: bool = False  # not in the paper: the value network (never the policy) also
+    # sees the trunk's forward travel, forward velocity and the episode time (PRIVILEGED below)
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
@@ -130,10 +132,10 @@ def mlp(n_in, n_out):
 class ActorCritic(nn.Module):
     """Gaussian policy with a state-independent log std, and a value network, both [64, 64] tanh."""
 
-    def __init__(self, obs_dim=OBS_DIM_FLIGHT, act_dim=ACT_DIM, log_std_init=-1.0):
+    def __init__(self, obs_dim=OBS_DIM_FLIGHT, act_dim=ACT_DIM, log_std_init=-1.0, critic_extra=0):
         super().__init__()
         self.actor = mlp(obs_dim, act_dim)
-        self.critic = mlp(obs_dim, 1)
+        self.critic = mlp(obs_dim + critic_extra, 1)
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
         with torch.no_grad():  # small last layers: start near a = 0 and V = 0
             self.actor[-1].weight.mul_(0.01)
@@ -159,6 +161,19 @@ def np_forward(layers, x):
         if i < len(layers) - 1:
             x = np.tanh(x)
     return x
+
+
+# --- what the value network sees ------------------------------------------------------------------
+# With --critic-privileged the value network gets three more inputs that the 16-D observation
+# lacks: forward travel x - x0 [m], forward velocity [m/s] and the elapsed fraction of the episode.
+# The jump-forward reward r_d pays k_d (x - x0) at every step until the time limit, so the value of
+# a state depends on exactly these; without them the critic cannot tell a long jump from a short
+# one. The policy still sees only the observation, so the trained network needs nothing more.
+PRIVILEGED = 3
+
+
+def privileged(env, info):
+    return [info["pos"][0] - env.x0, info["vel"][0], info["t"] / env.max_steps]
 
 
 # --- observation normaliser -----------------------------------------------------------------------
@@ -235,6 +250,10 @@ class RolloutWorker:
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
         self.rng = np.random.default_rng([cfg_dict["seed"], index])
         self.obs = None
+        self.privileged = bool(cfg_dict.get("critic_privileged", False))
+
+    def critic_input(self, s, info):
+        return np.concatenate([s, privileged(self.env, info)]) if self.privileged else s
 
     def _new_episode(self):
         self.obs, self.info = self.env.reset()
@@ -244,6 +263,7 @@ class RolloutWorker:
     def collect(self, n_steps, actor, critic, log_std, mean, std, phase):
         T = n_steps
         out = {k: np.zeros((T, OBS_DIM_FLIGHT)) for k in ("obs_raw", "obs")}
+        out["critic_in"] = np.zeros((T, OBS_DIM_FLIGHT + (PRIVILEGED if self.privileged else 0)))
         out.update({k: np.zeros((T, ACT_DIM)) for k in ("actions", "a_ars", "mu")})
         out.update({k: np.zeros(T) for k in ("logp", "values", "rewards", "trunc_values", "imit_err")})
         out.update({k: np.zeros(T, dtype=bool) for k in ("terminated", "truncated")})
@@ -268,7 +288,8 @@ class RolloutWorker:
             r = rewards.r_imitation(a_env, a_ars, self.cfg["w_a"], self.cfg["w_b"]) if phase == "imitation" else r_env
             out["obs_raw"][t], out["obs"][t], out["actions"][t], out["mu"][t] = self.obs, s, a, mu
             out["a_ars"][t], out["logp"][t], out["rewards"][t] = a_ars, logp, r
-            out["values"][t] = np_forward(critic, s)[0]
+            out["critic_in"][t] = c_in = self.critic_input(s, self.info)
+            out["values"][t] = np_forward(critic, c_in)[0]
             out["imit_err"][t] = float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars))
             out["terminated"][t], out["truncated"][t] = terminated, truncated
             self.ep_return += r
@@ -276,14 +297,15 @@ class RolloutWorker:
                 self.ep_terms[k] = self.ep_terms.get(k, 0.0) + v
             self.obs, self.info = obs, info
             if truncated:
-                out["trunc_values"][t] = np_forward(critic, np.clip((obs - mean) / std, -10, 10))[0]
+                out["trunc_values"][t] = np_forward(critic, self.critic_input(np.clip((obs - mean) / std, -10, 10), info))[0]
             if terminated or truncated:
                 m = info["metrics"]
                 episodes.append({"return": self.ep_return, "terms": self.ep_terms, "max_height": m["max_height"],
                                  "distance": m["distance"], "success": m["success"],
                                  "landing_force": m["landing_force"]})
                 self._new_episode()
-        out["last_value"] = float(np_forward(critic, np.clip((self.obs - mean) / std, -10, 10))[0])
+        out["last_value"] = float(np_forward(critic, self.critic_input(np.clip((self.obs - mean) / std, -10, 10),
+                                                                       self.info))[0])
         out["episodes"] = episodes
         return out
 
@@ -493,7 +515,7 @@ def train(cfg):
     steps_each = math.ceil(cfg.rollout_steps / n_workers)
     torch.manual_seed(cfg.seed)
     rng = np.random.default_rng(cfg.seed)
-    model = ActorCritic(log_std_init=cfg.log_std_init)
+    model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
     update, env_steps, phase, phase_steps, wall_offset = 0, 0, "imitation", 0, 0.0
@@ -555,6 +577,7 @@ def train(cfg):
                 rets.append(r)
             cat = lambda k: np.concatenate([p[k] for p in parts])  # noqa: E731
             obs_b = torch.as_tensor(cat("obs"), dtype=torch.float32)
+            crit_b = torch.as_tensor(cat("critic_in"), dtype=torch.float32)
             act_b = torch.as_tensor(cat("actions"), dtype=torch.float32)
             logp_b = torch.as_tensor(cat("logp"), dtype=torch.float32)
             adv_b = torch.as_tensor(np.concatenate(advs), dtype=torch.float32)
@@ -562,7 +585,7 @@ def train(cfg):
             N = obs_b.shape[0]
             assert obs_b.shape == (N, OBS_DIM_FLIGHT) and act_b.shape == (N, ACT_DIM)
             assert adv_b.shape == ret_b.shape == logp_b.shape == (N,)
-            if not (torch.isfinite(adv_b).all() and torch.isfinite(obs_b).all()):
+            if not (torch.isfinite(adv_b).all() and torch.isfinite(obs_b).all() and torch.isfinite(crit_b).all()):
                 raise RuntimeError(f"non-finite rollout data at update {update}; the last good checkpoint is kept")
 
             pg_losses, v_losses = [], []
@@ -575,7 +598,7 @@ def train(cfg):
                     dist = model.dist(obs_b[idx])
                     new_logp = dist.log_prob(act_b[idx]).sum(-1)
                     pg = ppo_loss(new_logp, logp_b[idx], adv, cfg.clip)
-                    v = ((model.value(obs_b[idx]) - ret_b[idx]) ** 2).mean()
+                    v = ((model.value(crit_b[idx]) - ret_b[idx]) ** 2).mean()
                     loss = pg + cfg.vf_coef * v - cfg.ent_coef * dist.entropy().sum(-1).mean()
                     if not torch.isfinite(loss):
                         raise RuntimeError(f"learning produced a non-finite loss at update {update + 1}; "
@@ -588,7 +611,7 @@ def train(cfg):
                     v_losses.append(v.item())
             with torch.no_grad():
                 finite = (all(torch.isfinite(p).all() for p in model.parameters())
-                          and torch.isfinite(model.actor(obs_b)).all() and torch.isfinite(model.value(obs_b)).all())
+                          and torch.isfinite(model.actor(obs_b)).all() and torch.isfinite(model.value(crit_b)).all())
             if not finite:
                 raise RuntimeError(f"the update made the network non-finite at update {update}; "
                                    "the last good checkpoint is kept")

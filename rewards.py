@@ -70,12 +70,24 @@ STAGE2 = {
 }
 
 
+# Jump in place, changed here from Table V (measured, see README): with a_h 0.01 and h_min 0.29,
+# r_h pays the standing robot (0.328 m springs, 0.309 m rigid) every step, and over a 3 s episode
+# standing still earns 3.22 against 2.57 for the stage-1 jump of 0.87 m; PPO fine-tuning then
+# lowers the jump. h_min 0.45 clears the tallest stance the legs allow (about 0.39 m), which is
+# what the paper says h_min is for ("avoids rewarding it when not jumping at all"), and a_h 0.05
+# makes the stage-1 jump worth 1.3 more than standing (rigid 0.55). Table V's values: a_h=0.01,
+# h_min=0.29.
+STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
+
 STAGE2.update({
     "pronk": dict(
         a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)
         a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
         a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
-        w_j=0.05, l_j=0.5, good=0.5,  # r_j per landed jump with p_sj >= good (chosen here);
+        # r_j = w_j per landed jump with p_sj >= good (chosen here). w_j was 0.05 at first, and then
+        # a robot standing still for 6 s earned 6.6 and the stage-1 pronk 4.3 (measured): 1.0 per
+        # good jump makes the pronk worth more than standing
+        w_j=1.0, l_j=0.5, good=0.5,
         # p_sj itself is stage 1's (STAGE1["pronk"]: w_h, h_max, w_d, d_max)
     ),
     "backflip": dict(

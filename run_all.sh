@@ -84,34 +84,55 @@ if want stage1; then
 fi
 
 # --- stage 2: PPO warm-started from the stage-1 file (ppo.py) --------------------------------------
-stage2() {  # stage2 TASK ROBOT IMITATION_STEPS FINETUNE_STEPS [extra flags]
-  local task=$1 robot=$2 imit=$3 fine=$4; shift 4
-  local dir="$RUN/${task}_${robot}/stage2"
-  if [ -f "$RESULTS_DIR/${task}_${robot}/stage2.pt" ] && [ "$SMOKE" != "1" ]; then
-    echo "= $RESULTS_DIR/${task}_${robot}/stage2.pt exists, skipping"; return; fi
+# A PPO run is not the same for 1 and 2 workers (each worker carries its episodes over updates),
+# so the committed policies were trained with one worker each, two runs side by side on the two
+# cores. stage2_as NAME TASK ROBOT FINETUNE_STEPS [flags]: from $RESULTS_DIR/NAME/stage1.npz,
+# in the background, its output in $RUN/NAME/stage2.log; wait_runs waits for all of them.
+stage2_as() {
+  local name=$1 task=$2 robot=$3 fine=$4; shift 4
+  local dir="$RUN/$name/stage2" log="$RUN/$name/stage2.log"
+  if [ -f "$RESULTS_DIR/$name/stage2.pt" ] && [ "$SMOKE" != "1" ]; then
+    echo "= $RESULTS_DIR/$name/stage2.pt exists, skipping"; return; fi
   local resume=""; if [ -f "$dir/checkpoint.pt" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
-  run python ppo.py --task "$task" --robot "$robot" --init "$RESULTS_DIR/${task}_${robot}/stage1.npz" --seed 1 \
-    --workers 2 --imitation-steps "$(budget "$imit" 4096)" --finetune-steps "$(budget "$fine" 4096)" \
-    --run-dir "$dir" $resume $(overwrite) "$@"
-  cp "$dir/policy.pt" "$RESULTS_DIR/${task}_${robot}/stage2.pt"
-  cp "$dir/progress.csv" "$RESULTS_DIR/${task}_${robot}/stage2_progress.csv"
-  cp "$dir/config.json" "$RESULTS_DIR/${task}_${robot}/stage2_config.json"
+  mkdir -p "$RUN/$name"
+  local cmd=(python ppo.py --task "$task" --robot "$robot" --init "$RESULTS_DIR/$name/stage1.npz" --seed 1
+             --workers 1 --imitation-steps "$(budget 1000000 4096)" --finetune-steps "$(budget "$fine" 4096)"
+             --run-dir "$dir" $resume $(overwrite) "$@")
+  echo "+ ${cmd[*]} > $log &"
+  (
+    t0=$SECONDS
+    "${cmd[@]}" > "$log" 2>&1 || { echo "! $name: stage 2 failed, see $log"; tail -n 3 "$log"; exit 1; }
+    mkdir -p "$RESULTS_DIR/$name"
+    cp "$dir/policy.pt" "$RESULTS_DIR/$name/stage2.pt"
+    cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage2_progress.csv"
+    cp "$dir/config.json" "$RESULTS_DIR/$name/stage2_config.json"
+    echo "  $name stage 2 took $((SECONDS - t0)) s: $(grep '^upd' "$log" | tail -n 1)"
+  ) &
 }
+wait_runs() {  # wait for the background runs; fail if any of them failed
+  local failed=0 pid
+  for pid in $(jobs -p); do wait "$pid" || failed=1; done
+  [ "$failed" = 0 ] || { echo "a stage-2 run failed"; exit 1; }
+}
+trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
 
+s2="--bc-steps $(budget 100000 400) --bc-noise 0.05 --log-std-init -2.5"
 if want stage2; then
   # Behaviour cloning in DAgger rounds first (not the paper's default, see ppo.py), a small
-  # exploration std, then the dense reward of Table V. Measured on jump in place with springs
-  # (1 worker, 100 k cloning + 0.5 M steps): the clone jumps 0.81 m, and fine-tuning on Table V
-  # lowers it to 0.52 m (success 100 %) because the pitch and smoothness terms pay more than r_h
-  # (README, "Status"). Each run ~30 min.
-  bc="--bc-steps $(budget 100000 400) --bc-noise 0.05 --log-std-init -2.5"
-  stage2 jump_in_place springs 1000000 2000000 $bc
-  stage2 jump_in_place rigid 1000000 2000000 $bc
-  stage2 jump_forward springs 1000000 2000000 $bc
-  stage2 jump_forward rigid 1000000 2000000 $bc
-  # pronk and back-flip: not trained yet
-  stage2 pronk springs 1000000 2000000 $bc
-  stage2 backflip springs 1000000 2000000 $bc
+  # exploration std, then the dense reward (Table V; jump in place with the h_min and a_h of
+  # rewards.py, see there). Each run: 0.1 M cloning + 1 M fine-tuning steps.
+  # jump in place: springs 1.158 m, 100 % (paper 1.206); rigid JIP_RIGID; ~16 min each
+  stage2_as jump_in_place_springs jump_in_place springs 1000000 $s2
+  stage2_as jump_in_place_rigid jump_in_place rigid 1000000 $s2
+  wait_runs
+  # jump forward: springs JF_SPRINGS; rigid JF_RIGID
+  stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged
+  stage2_as jump_forward_rigid jump_forward rigid 1000000 $s2 --critic-privileged
+  wait_runs
+  # pronk and back-flip: PRONK_BACKFLIP
+  stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
+  stage2_as backflip_springs backflip springs 1000000 $s2 --critic-privileged
+  wait_runs
 fi
 
 # --- domain randomisation (paper Sec. IV-E, Table II): ARS-r, stage 1 retrained on random robots --------
@@ -121,6 +142,10 @@ if want rand; then
   # jump forward, springs, the seed and selection of the nominal run, 2 M steps, ~19 min on 2 workers
   stage1_as jump_forward_springs_rand jump_forward springs 2000000 --n-directions 16 --n-top 8 --seed 2 \
     --select-episodes 16 --randomize
+  # ARS+DRL-r: stage 2 from them, on randomised robots too: RAND_S2
+  stage2_as jump_in_place_springs_rand jump_in_place springs 1000000 $s2 --randomize
+  stage2_as jump_forward_springs_rand jump_forward springs 1000000 $s2 --randomize --critic-privileged
+  wait_runs
 fi
 
 # --- evaluation: 20 noisy episodes on unseen seeds (evaluate.py) ----------------------------------

@@ -286,8 +286,9 @@ def test_stage1_jump_forward_by_hand():
 
 def test_stage2_terms_by_hand():
     c = rewards.STAGE2["jump_in_place"]
-    assert rewards.r_h(0.8, c) == pytest.approx(0.01 * 0.8)
+    assert rewards.r_h(0.8, c) == pytest.approx(0.05 * 0.8)  # a_h, h_min changed from Table V
     assert rewards.r_h(0.2, c) == 0.0 and rewards.r_h(1.4, c) == 0.0
+    assert rewards.r_h(0.33, c) == 0.0 and rewards.r_h(0.40, c) == 0.0  # standing earns no height
     assert rewards.r_c(900.0, c) == pytest.approx(-1.5e-4 * 900)
     assert rewards.r_c(700.0, c) == 0.0
     assert rewards.r_d_jip(0.05, c) == pytest.approx(6.5e-4 * math.exp(-40 * 0.05))
@@ -588,6 +589,30 @@ def test_stage2_save_load_same_actions(tmp_path):
         ppo.load_policy(path, robot="rigid")
 
 
+def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
+    """--critic-privileged: the value inputs are the normalised observation, then x - x0, vx, t / T."""
+    import dataclasses
+    import ppo
+    params, _ = go1_env.load_stage1(_stage1_file(tmp_path / "s1.npz", task="jump_forward"))
+    cfg = dataclasses.asdict(ppo.Config(task="jump_forward", critic_privileged=True, obs_noise=False))
+    worker = ppo.RolloutWorker(0, cfg, params)
+    model = ppo.ActorCritic(critic_extra=ppo.PRIVILEGED)
+    assert model.critic[0].in_features == go1_env.OBS_DIM_FLIGHT + 3
+    dim = go1_env.OBS_DIM_FLIGHT
+    out = worker.collect(40, ppo.numpy_weights(model.actor), ppo.numpy_weights(model.critic),
+                         np.full(6, -2.0), np.zeros(dim), np.ones(dim), "finetune")
+    c = out["critic_in"]
+    assert c.shape == (40, dim + 3)
+    assert np.array_equal(c[:, :dim], out["obs"])
+    assert c[0, dim] == 0.0 and c[0, dim + 2] == 0.0  # the episode's first state: no travel, t = 0
+    assert c[10, dim + 2] == pytest.approx(10 / worker.env.max_steps)
+    assert c[-1, dim] == pytest.approx(worker.info["pos"][0] - worker.env.x0, abs=0.05)
+    plain = ppo.RolloutWorker(0, dict(cfg, critic_privileged=False), params)
+    assert plain.critic_input(np.zeros(dim), worker.info).shape == (dim,)
+    worker.env.close()
+    plain.env.close()
+
+
 def test_ppo_end_to_end(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
@@ -851,11 +876,11 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
     c = rewards.STAGE2["pronk"]
     assert rewards.r_p(10.0, c) == pytest.approx(2e-3 * math.exp(-0.5))
     p = [0.8, 0.8]
-    assert rewards.r_j(p, c) == pytest.approx(0.05 * 0.8 * (1.0 + 0.5))
+    assert rewards.r_j(p, c) == pytest.approx(1.0 * 0.8 * (1.0 + 0.5))
     assert rewards.r_j([0.8, 0.3], c) == 0.0  # the landed jump is below the threshold
     total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
                                          energy=0.0, landed_jumps=[(0.45, 0.6)])
-    assert terms["r_j"] == pytest.approx(0.05 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms
+    assert terms["r_j"] == pytest.approx(1.0 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms
     cb = rewards.STAGE2["backflip"]
     total, terms = rewards.stage2_reward("backflip", 0.6, 0.0, 0.0, 0.0, np.zeros(6), -math.pi, True, False,
                                          1.0, 0.0, back_pitch=math.pi, max_back_pitch=2 * math.pi)
@@ -904,6 +929,42 @@ def test_randomization_payload_adds_weight():
     # standing: the feet carry the whole weight, payload included
     assert sum(info["foot_forces"]) == pytest.approx(env.total_mass() * 9.81, rel=0.05)
     env.close()
+
+
+def _crouch_push_jump(env):
+    """A fixed crouch-then-push action sequence; -> (max trunk height, final pitch)."""
+    env.reset(seed=0)
+    crouch = env.home_action + np.array([0.0, 0.3, -0.4, 0.0, 0.3, -0.4])
+    push = env.home_action + np.array([0.0, -0.5, 0.8, 0.0, -0.5, 0.8])
+    top = 0.0
+    for k in range(120):
+        _, _, te, _, info = env.step(np.clip(crouch if k < 40 else push if k < 55 else env.home_action, -1, 1))
+        top = max(top, info["pos"][2])
+        if te:
+            break
+    return top, info["pitch"]
+
+
+def test_randomization_payload_is_part_of_the_rigid_trunk():
+    """A payload rides as a fixed link: 10 g leaves a jump as it was, 3 kg does not."""
+    def robot(mass):
+        r = {k: ([v[0]] * 16 if k == "leg_mass_scale" else v[0]) for k, v in go1_env.RANDOMIZATION.items()}
+        r.update(payload_mass=mass, payload_x=0.1, payload_z=0.05)
+        env = Go1Env("jump_in_place", obs_noise=False)
+        env.rand = r
+        env._build_world(r)
+        return env
+    nominal = Go1Env("jump_in_place", obs_noise=False)
+    top0, pitch0 = _crouch_push_jump(nominal)
+    assert top0 > 0.45  # the sequence does leave the ground
+    light, heavy = robot(0.01), robot(3.0)
+    assert light.total_mass() == pytest.approx(nominal.total_mass() + 0.01)
+    top_light, pitch_light = _crouch_push_jump(light)
+    assert top_light == pytest.approx(top0, abs=2e-3) and pitch_light == pytest.approx(pitch0, abs=5e-3)
+    top_heavy, _ = _crouch_push_jump(heavy)
+    assert top_heavy < top0 - 0.02
+    for env in (nominal, light, heavy):
+        env.close()
 
 
 def test_randomization_level_zero_is_nominal():
