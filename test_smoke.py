@@ -697,6 +697,9 @@ def test_run_all_smoke(tmp_path):
     assert "| pronk_springs | 1 |" in md and "apex spread" in md
     assert (res / "figures" / "randomisation.png").is_file()
     assert "| jump_forward | ARS-r | 1 |" in md and (res / "jump_in_place_springs_rand" / "stage1.npz").is_file()
+    assert "| jump_forward | ARS+DRL-r | 1 |" in md
+    for name in ("jump_in_place_springs_rand", "jump_forward_springs_rand"):
+        assert (res / name / "stage2.pt").is_file() and (res / name / "eval_stage2_rand.json").is_file()
     # RESULTS.md's numbers are the evaluation JSON's
     rep = json.load(open(res / "jump_forward_rigid" / "eval_stage2.json"))
     s = rep["summary"]["max_height"]
