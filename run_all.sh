@@ -121,17 +121,18 @@ if want stage2; then
   # Behaviour cloning in DAgger rounds first (not the paper's default, see ppo.py), a small
   # exploration std, then the dense reward (Table V; jump in place with the h_min and a_h of
   # rewards.py, see there). Each run: 0.1 M cloning + 1 M fine-tuning steps.
-  # jump in place: springs 1.158 m, 100 % (paper 1.206); rigid JIP_RIGID; ~16 min each
+  # jump in place: springs 1.158 m, 100 % (paper 1.206; 14 min), rigid 0.871 m, 100 % (paper 1.045;
+  # 20 min: its clone missed the imitation target, 0.4 M imitation steps followed)
   stage2_as jump_in_place_springs jump_in_place springs 1000000 $s2
   stage2_as jump_in_place_rigid jump_in_place rigid 1000000 $s2
   wait_runs
-  # jump forward: springs JF_SPRINGS; rigid JF_RIGID
+  # jump forward: springs 0.789 m, 100 % (paper 1.301), rigid 0.779 m, 100 % (paper 1.057); 15 min each
   stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged
   stage2_as jump_forward_rigid jump_forward rigid 1000000 $s2 --critic-privileged
   wait_runs
   # pronk and back-flip: PRONK_BACKFLIP
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
-  stage2_as backflip_springs backflip springs 1000000 $s2 --critic-privileged
+  stage2_as backflip_springs backflip springs 1000000 $s2 --critic-privileged --imitation-steps "$(budget 200000 4096)"
   wait_runs
 fi
 
