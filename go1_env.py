@@ -33,7 +33,8 @@ Episode metrics, measured every physics step (1 kHz), returned in info["metrics"
     rotation       total unwrapped pitch change [rad] (a back-flip gives about -2 pi)
     jumps          number of flights with all four feet off the ground for >= 50 ms in which
                    the trunk rose at least 2 cm (a fast crouch also lifts the feet)
-    success        no early termination and upright (trunk z . world z > 0.85) at the end
+    success        no early termination and upright (trunk z . world z > 0.85) at the end;
+                   for the back-flip also a backward rotation of at least 2 pi - 0.35 rad
     apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
 
     python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
@@ -123,6 +124,7 @@ CALF_RANGE = {True: (-2.5, -0.95), False: (-2.12, -0.95)}  # springs let the rob
 MIN_HEIGHT = 0.10  # [m]
 MIN_UPRIGHT = 0.85  # trunk z-axis . world z
 MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
+BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a successful back-flip
 # not in the definition: a jump's trunk must also rise, because a fast crouch lifts all
 # four feet for more than 50 ms while the trunk falls, and would count (and set "distance")
 MIN_FLIGHT_RISE = 0.02  # [m]
@@ -608,7 +610,9 @@ class Go1Env:
                 "landing_force": float(self.m_landing_force),
                 "rotation": float(self.pitch_unwrapped - self.pitch0),
                 "jumps": len(self.apex_heights),
-                "success": bool(not terminated and self.upright() > MIN_UPRIGHT),
+                "success": bool(not terminated and self.upright() > MIN_UPRIGHT
+                                and (self.task_name != "backflip"
+                                     or -(self.pitch_unwrapped - self.pitch0) >= BACKFLIP_MIN_ROTATION)),
                 "apex_heights": [float(h) for h in self.apex_heights],
                 "jump_distances": [float(d) for d in self.jump_distances],
                 "steps": int(self.t)}

@@ -186,18 +186,18 @@ def plot_randomised(data, fig_dir):
     table = randomised(data)
     if not table:
         return []
-    fig, axes = plt.subplots(1, 2 * len(table), figsize=(4.2 * len(table), 3.2))
+    fig, axes = plt.subplots(1, 2 * len(table), figsize=(5.6 * len(table), 3.4))
     axes = np.atleast_1d(axes)
     for i, (task, rows) in enumerate(table.items()):
         labels = [label for label, _ in rows]
         metric = "max_height" if task == "jump_in_place" else "distance"
         axes[2 * i].bar(labels, [rep["summary"]["success"]["mean"] for _, rep in rows], color="tab:green")
-        axes[2 * i].set(title=f"{task}: success", ylim=(0, 1))
+        axes[2 * i].set(title=f"{task.replace('_', ' ')}\nsuccess", ylim=(0, 1))
         axes[2 * i + 1].bar(labels, [rep["summary"][metric]["mean"] for _, rep in rows],
                             yerr=[rep["summary"][metric]["std"] for _, rep in rows], color="tab:orange")
-        axes[2 * i + 1].set(title=f"{task}: {metric.replace('_', ' ')} [m]")
+        axes[2 * i + 1].set(title=f"{task.replace('_', ' ')}\n{metric.replace('_', ' ')} [m]")
         for ax in axes[2 * i:2 * i + 2]:
-            ax.tick_params(axis="x", labelsize=7)
+            ax.tick_params(axis="x", labelsize=7, labelrotation=30)
     return [save_figure(fig, fig_dir, "randomisation.png")]
 
 

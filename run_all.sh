@@ -130,7 +130,9 @@ if want stage2; then
   stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged
   stage2_as jump_forward_rigid jump_forward rigid 1000000 $s2 --critic-privileged
   wait_runs
-  # pronk and back-flip: PRONK_BACKFLIP
+  # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
+  # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: fine-tuning
+  # falls back to standing (0 % flips, stage 1 45 %), imitation capped at 0.2 M steps; 20 min
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
   stage2_as backflip_springs backflip springs 1000000 $s2 --critic-privileged --imitation-steps "$(budget 200000 4096)"
   wait_runs
@@ -138,12 +140,15 @@ fi
 
 # --- domain randomisation (paper Sec. IV-E, Table II): ARS-r, stage 1 retrained on random robots --------
 if want rand; then
-  # jump in place, springs, ~26 min on 2 workers (figures in README, randomised robots)
+  # jump in place, springs: nominal robot 0.837 m, 100 %; 50 randomised robots 78 % (ARS 44 %);
+  # 41 min on 1 worker, ~24 min on 2
   stage1_as jump_in_place_springs_rand jump_in_place springs 3000000 --n-directions 16 --n-top 8 --randomize
-  # jump forward, springs, the seed and selection of the nominal run, 2 M steps, ~19 min on 2 workers
+  # jump forward, springs, the seed and selection of the nominal run: nominal robot 0.817 m, 100 %;
+  # randomised robots 90 % (ARS 58 %); 30 min on 1 worker, ~17 min on 2
   stage1_as jump_forward_springs_rand jump_forward springs 2000000 --n-directions 16 --n-top 8 --seed 2 \
     --select-episodes 16 --randomize
-  # ARS+DRL-r: stage 2 from them, on randomised robots too: RAND_S2
+  # ARS+DRL-r: stage 2 from them, on randomised robots too. On 50 randomised robots: jump in place
+  # 92 % (ARS+DRL 78 %), jump forward 100 % (ARS+DRL 82 %); ~20 min each
   stage2_as jump_in_place_springs_rand jump_in_place springs 1000000 $s2 --randomize
   stage2_as jump_forward_springs_rand jump_forward springs 1000000 $s2 --randomize --critic-privileged
   wait_runs
@@ -169,14 +174,21 @@ if want report; then
   for d in "$RESULTS_DIR"/*/; do
     name=$(basename "$d")
     [ "$name" = "figures" ] && continue
-    for f in "$d/stage2.pt" "$d/stage1.npz"; do  # the best stage there is
-      if [ -f "$f" ]; then
-        mkdir -p "$RESULTS_DIR/figures"
-        run python evaluate.py "$f" --seed "$EVAL_SEED" --gif "$RESULTS_DIR/figures/${name}.gif" \
-          --strip "$RESULTS_DIR/figures/${name}_strip.png"
-        break
-      fi
-    done
+    # the stage that succeeds more often (stage 2 on a tie); the back-flip's stage 2 stands still
+    f=$(python -c 'import json, os, sys
+best, rate = "", -1.0
+for name in ("stage2", "stage1"):
+    ev = os.path.join(sys.argv[1], f"eval_{name}.json")
+    if os.path.isfile(ev):
+        r = json.load(open(ev))["summary"]["success"]["mean"]
+        if r > rate:
+            best, rate = os.path.join(sys.argv[1], name + (".pt" if name == "stage2" else ".npz")), r
+print(best)' "$d")
+    if [ -n "$f" ]; then
+      mkdir -p "$RESULTS_DIR/figures"
+      run python evaluate.py "$f" --seed "$EVAL_SEED" --gif "$RESULTS_DIR/figures/${name}.gif" \
+        --strip "$RESULTS_DIR/figures/${name}_strip.png"
+    fi
   done
   run python report.py "$RESULTS_DIR"
 fi

@@ -892,6 +892,33 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
     assert "r_d" not in terms
 
 
+def test_backflip_success_needs_a_full_turn():
+    """Standing still is no back-flip, though it ends upright without early termination."""
+    env = Go1Env("backflip", obs_noise=False)
+    env.reset(seed=0)
+    for _ in range(env.max_steps):
+        _, _, te, tr, info = env.step(env.home_action)
+        if te or tr:
+            break
+    assert tr and not te and env.upright() > 0.95
+    assert info["metrics"]["success"] is False
+    jump = Go1Env("jump_in_place", obs_noise=False)
+    assert go1_env.run_episode(jump, _Hold(jump.home_action))[1]["metrics"]["success"] is True
+    env.close()
+    jump.close()
+
+
+class _Hold:
+    def __init__(self, action):
+        self.action = action
+
+    def reset(self):
+        pass
+
+    def act(self, obs, info):
+        return self.action, False
+
+
 def test_stage2_env_rewards_for_all_tasks():
     for task in ("pronk", "backflip"):
         env = Go1Env(task, obs_noise=False, reward_stage=2, flight_flag=True)
