@@ -321,12 +321,12 @@ class Go1Env:
         if rand is None or rand["payload_mass"] <= 0.0:
             return p.loadURDF(URDF_PATH, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
         m, x, z = rand["payload_mass"], rand["payload_x"], rand["payload_z"]
-        side = PAYLOAD_BOX  # a cube: its inertia m side^2 / 6 about each axis
+        side, inertia = PAYLOAD_BOX, m * PAYLOAD_BOX**2 / 6  # a cube: m side^2 / 6 about each axis
         link = (f'  <joint name="payload_joint" type="fixed"><origin xyz="{x!r} 0 {z!r}" rpy="0 0 0"/>'
                 f'<parent link="trunk"/><child link="payload"/></joint>\n'
                 f'  <link name="payload"><inertial><origin xyz="0 0 0" rpy="0 0 0"/>'
-                f'<mass value="{m!r}"/><inertia ixx="{m * side**2 / 6!r}" ixy="0" ixz="0" '
-                f'iyy="{m * side**2 / 6!r}" iyz="0" izz="{m * side**2 / 6!r}"/></inertial>'
+                f'<mass value="{m!r}"/><inertia ixx="{inertia!r}" ixy="0" ixz="0" '
+                f'iyy="{inertia!r}" iyz="0" izz="{inertia!r}"/></inertial>'
                 f'<visual><geometry><box size="{side} {side} {side}"/></geometry>'
                 f'<material name="black"/></visual></link>\n</robot>')
         with open(URDF_PATH) as f:
@@ -340,7 +340,7 @@ class Go1Env:
             os.unlink(path)
         # without a collision shape PyBullet cannot derive the payload's inertia; set it
         payload_link = p.getNumJoints(robot) - 1
-        p.changeDynamics(robot, payload_link, localInertiaDiagonal=[m * side**2 / 6] * 3)
+        p.changeDynamics(robot, payload_link, localInertiaDiagonal=[inertia] * 3)
         return robot
 
     def _apply_randomization(self, rand):
@@ -606,13 +606,14 @@ class Go1Env:
         if terminated is None:
             terminated = getattr(self, "terminated", False)
         distance = (self.x - self.x0) if self.task_name == "pronk" else self.first_distance
+        rotation = self.pitch_unwrapped - self.pitch0
         return {"max_height": float(self.m_max_z), "distance": float(distance),
                 "landing_force": float(self.m_landing_force),
-                "rotation": float(self.pitch_unwrapped - self.pitch0),
+                "rotation": float(rotation),
                 "jumps": len(self.apex_heights),
                 "success": bool(not terminated and self.upright() > MIN_UPRIGHT
                                 and (self.task_name != "backflip"
-                                     or -(self.pitch_unwrapped - self.pitch0) >= BACKFLIP_MIN_ROTATION)),
+                                     or -rotation >= BACKFLIP_MIN_ROTATION)),
                 "apex_heights": [float(h) for h in self.apex_heights],
                 "jump_distances": [float(d) for d in self.jump_distances],
                 "steps": int(self.t)}

@@ -250,7 +250,7 @@ class RolloutWorker:
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
         self.rng = np.random.default_rng([cfg_dict["seed"], index])
         self.obs = None
-        self.privileged = bool(cfg_dict.get("critic_privileged", False))
+        self.privileged = cfg_dict["critic_privileged"]
 
     def critic_input(self, s, info):
         return np.concatenate([s, privileged(self.env, info)]) if self.privileged else s
@@ -269,6 +269,10 @@ class RolloutWorker:
         out.update({k: np.zeros(T, dtype=bool) for k in ("terminated", "truncated")})
         episodes = []
         std_a = np.exp(log_std)
+
+        def value_of(o, info):  # V of a raw observation, for the bootstrap at truncation and at the end
+            return np_forward(critic, self.critic_input(np.clip((o - mean) / std, -10.0, 10.0), info))[0]
+
         if self.obs is None:
             self._new_episode()
         for t in range(T):
@@ -297,15 +301,14 @@ class RolloutWorker:
                 self.ep_terms[k] = self.ep_terms.get(k, 0.0) + v
             self.obs, self.info = obs, info
             if truncated:
-                out["trunc_values"][t] = np_forward(critic, self.critic_input(np.clip((obs - mean) / std, -10, 10), info))[0]
+                out["trunc_values"][t] = value_of(obs, info)
             if terminated or truncated:
                 m = info["metrics"]
                 episodes.append({"return": self.ep_return, "terms": self.ep_terms, "max_height": m["max_height"],
                                  "distance": m["distance"], "success": m["success"],
                                  "landing_force": m["landing_force"]})
                 self._new_episode()
-        out["last_value"] = float(np_forward(critic, self.critic_input(np.clip((self.obs - mean) / std, -10, 10),
-                                                                       self.info))[0])
+        out["last_value"] = float(value_of(self.obs, self.info))
         out["episodes"] = episodes
         return out
 

@@ -141,8 +141,9 @@ def results_md(data):
                                  f"{fmt(s['rotation'])} | {s['success']['mean']:.0%} |")
     lines += randomised_md(data)
     lines += ["", "Training budget (environment steps, wall time on a 2-core machine, and the rollout workers "
-              "where known: a run's learning curve is the same for any number of workers, only its wall "
-              "time changes; one-worker runs shared the machine with a second run):", "",
+              "where known: an ARS run's learning curve is the same for any number of workers, only its wall "
+              "time changes; one-worker runs shared the machine with a second run; stage 2's steps leave "
+              "out its behaviour-cloning steps):", "",
               "| motion | stage 1 | stage 1 reaches 90 % of its final return | stage 2 |", "|---|---|---|---|"]
     for name in sorted(data, key=lambda n: ORDER.index(n) if n in ORDER else 99):
         t90 = time_to_90(data[name]["progress_stage1"])
