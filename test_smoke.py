@@ -895,12 +895,8 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
 def test_backflip_success_needs_a_full_turn():
     """Standing still is no back-flip, though it ends upright without early termination."""
     env = Go1Env("backflip", obs_noise=False)
-    env.reset(seed=0)
-    for _ in range(env.max_steps):
-        _, _, te, tr, info = env.step(env.home_action)
-        if te or tr:
-            break
-    assert tr and not te and env.upright() > 0.95
+    info = go1_env.run_episode(env, _Hold(env.home_action), seed=0)[1]
+    assert info["reason"] == "time limit" and env.upright() > 0.95  # truncated, not terminated
     assert info["metrics"]["success"] is False
     jump = Go1Env("jump_in_place", obs_noise=False)
     assert go1_env.run_episode(jump, _Hold(jump.home_action))[1]["metrics"]["success"] is True
