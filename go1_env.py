@@ -426,6 +426,7 @@ class Go1Env:
         self.flight_start_x = 0.0
         self.flight_apex = 0.0
         self.first_distance = 0.0
+        self.first_landing_forward = None  # (x - x0, largest x - x0) when the first jump landed
         self.apex_heights, self.jump_distances = [], []
         self.bad_contact = None
         self._step_force = 0.0
@@ -482,6 +483,7 @@ class Go1Env:
                         and self.flight_apex >= self.flight_start_z + MIN_FLIGHT_RISE):
                     if not self.jump_distances:
                         self.first_distance = x - self.flight_start_x
+                        self.first_landing_forward = (x - self.x0, self.m_max_forward)
                     self.apex_heights.append(self.flight_apex)
                     self.jump_distances.append(x - self.flight_start_x)
         self.x, self.y, self.z = x, y, z
@@ -595,9 +597,12 @@ class Go1Env:
         if len(self.apex_heights) > self._jumps_rewarded:  # a jump landed during this step
             self._jumps_rewarded = len(self.apex_heights)
             landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
+        forward, d_bar = self.x - self.x0, self.m_max_forward
+        if rewards.STAGE2[self.task_name].get("d_until_landing") and self.first_landing_forward:
+            forward, d_bar = self.first_landing_forward  # travel stops paying once the jump lands
         return rewards.stage2_reward(
-            self.task_name, self.z, self._step_force, abs(self.x - self.x0), self.x - self.x0, delta,
-            self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, self.m_max_forward,
+            self.task_name, self.z, self._step_force, abs(self.x - self.x0), forward, delta,
+            self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, d_bar,
             energy=self._step_energy, landed_jumps=landed, back_pitch=-(self.pitch_unwrapped - self.pitch0),
             max_back_pitch=self.m_max_back_pitch)
 

@@ -22,7 +22,8 @@ Symbols -> names: eps clip, lambda gae_lambda, w_a / w_b imitation weights.
     python ppo.py --task jump_in_place --robot springs --init results/jump_in_place_springs/stage1.npz
 
 Run folder runs/<task>_<robot>_stage2_seed<seed>/: config.json, progress.csv, checkpoint.pt
-(for --resume) and policy.pt (what evaluate.py loads).
+(for --resume) and policy.pt (what evaluate.py loads): the last update's network, or with
+--select-every K the best of the fine-tuning networks scored every K updates (select_score).
 """
 import argparse
 import csv
@@ -76,6 +77,10 @@ class Config:
     log_std_init: float = -1.0  # initial log std of the Gaussian policy (std 0.37)
     critic_privileged: bool = False  # not in the paper: the value network (never the policy) also
     # sees the trunk's forward travel, forward velocity and the episode time (PRIVILEGED below)
+    select_every: int = 0  # not in the paper: every this many fine-tuning updates, score the mean
+    # policy on select_episodes fixed-seed episodes; policy.pt keeps the best scored (as ars.py does);
+    # 0 = policy.pt is the last update's network
+    select_episodes: int = 8
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
@@ -119,6 +124,8 @@ def validate(cfg):
         raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
     if not 0.0 <= cfg.rand_level <= 1.0:
         raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
+    if cfg.select_every < 0 or cfg.select_episodes <= 0:
+        raise ValueError("--select-every must be >= 0 and --select-episodes positive")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -465,7 +472,15 @@ def prepare_run_dir(cfg):
 
 PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", "r_h", "r_c", "r_d", "r_s",
                    "r_theta", "r_bonus", "imitation_error", "max_height", "distance", "landing_force",
-                   "success", "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac"]
+                   "success", "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
+
+
+def select_score(env, model, norm, seed, n_episodes):
+    """Mean dense return of the network's mean action on n_episodes fixed-seed episodes (seeds
+    from seed + 30000, apart from training's and from evaluate.py's 1000-1019 and 5000-5049)."""
+    runner = Stage2Runner(numpy_weights(model.actor), norm.mean.copy(), norm.std.copy())
+    seeds = np.random.SeedSequence([seed + 30_000]).generate_state(n_episodes)
+    return float(np.mean([go1_env.run_episode(env, runner, seed=int(s))[0] for s in seeds]))
 
 
 def behaviour_cloning(cfg, model, norm, pool, n_workers, rng):
@@ -522,6 +537,7 @@ def train(cfg):
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
     update, env_steps, phase, phase_steps, wall_offset = 0, 0, "imitation", 0, 0.0
+    best_score, best_update, select_env = -math.inf, 0, None
     if cfg.imitation_steps == 0:
         phase = "finetune"
     ckpt_path, progress_path = os.path.join(run_dir, "checkpoint.pt"), os.path.join(run_dir, "progress.csv")
@@ -532,6 +548,7 @@ def train(cfg):
         norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"].numpy(), ck["norm_m2"].numpy()
         update, env_steps, phase_steps = int(ck["update"]), int(ck["env_steps"]), int(ck["phase_steps"])
         phase, wall_offset = ck["phase"], float(ck["wall_time"])
+        best_score, best_update = float(ck.get("best_score", -math.inf)), int(ck.get("best_update", 0))
         rng = np.random.default_rng([cfg.seed, update])
         torch.manual_seed(cfg.seed + update)
         with open(progress_path) as f:
@@ -639,20 +656,35 @@ def train(cfg):
                            success=float(np.mean([e["success"] for e in eps])))
                 for k in ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus"):
                     row[k] = float(np.mean([e["terms"].get(k, 0.0) for e in eps]))
+            selected = ""
+            if cfg.select_every and phase == "finetune":
+                finetune_updates = math.ceil(phase_steps / N)
+                if finetune_updates % cfg.select_every == 0 or phase_steps >= cfg.finetune_steps:
+                    if select_env is None:  # in this process, while the workers wait
+                        select_env = Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise,
+                                            flight_flag=True, reward_stage=2, randomize=cfg.randomize,
+                                            rand_level=cfg.rand_level)
+                    row["select_return"] = select_score(select_env, model, norm, cfg.seed, cfg.select_episodes)
+                    if row["select_return"] > best_score:
+                        best_score, best_update = row["select_return"], update
+                        save_policy(os.path.join(run_dir, "policy.pt"), model, norm, cfg.task, cfg.robot,
+                                    config | {"selected_update": update, "selected_score": best_score})
+                    selected = f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_update})"
             with open(progress_path, "a", newline="") as f:
                 csv.DictWriter(f, PROGRESS_FIELDS).writerow(row)
             tmp = ckpt_path + ".tmp"
             torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
                         "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2), "update": update,
                         "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "wall_time": wall,
-                        "config": json.dumps(config)}, tmp)
+                        "best_score": best_score, "best_update": best_update, "config": json.dumps(config)}, tmp)
             os.replace(tmp, ckpt_path)
-            save_policy(os.path.join(run_dir, "policy.pt"), model, norm, cfg.task, cfg.robot, config)
+            if best_update == 0:  # nothing scored yet: policy.pt is the latest network
+                save_policy(os.path.join(run_dir, "policy.pt"), model, norm, cfg.task, cfg.robot, config)
             eta = wall / max(env_steps, 1) * max(total_budget - env_steps, 0)
             ep = (f" | R {row['mean_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
                   f"ok {row['success']:.0%}") if eps else ""
             print(f"upd {update:4d} {phase:9s} | steps {env_steps:8d} | err {imit_err:.3f}{ep} | "
-                  f"std {row['policy_std']:.2f} learn {row['learn_frac']:.0%} | {wall / 60:5.1f} min, "
+                  f"std {row['policy_std']:.2f} learn {row['learn_frac']:.0%}{selected} | {wall / 60:5.1f} min, "
                   f"ETA {eta / 60:5.1f} min", flush=True)
             if phase == "imitation" and imit_err < cfg.imitation_target:
                 print(f"imitation reached error {imit_err:.3f} < {cfg.imitation_target} after {phase_steps} steps",

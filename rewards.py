@@ -79,6 +79,13 @@ STAGE2 = {
 # h_min=0.29.
 STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 
+# Jump forward, changed here from Table V (measured, see README): with d = x - x0 paid at every
+# step, PPO fine-tuning learns to hop forward three to ten times, each hop short (first jump 0.33-
+# 0.56 m against stage 1's 0.86 m), because every hop adds to d. The task is one jump, so d (in r_d
+# and in the end bonus's d_bar) stops growing when the first jump lands: the travel held from then
+# on is the travel at that touchdown. Table V pays d = x - x0 to the end of the episode.
+STAGE2["jump_forward"].update(d_until_landing=True)
+
 STAGE2.update({
     "pronk": dict(
         a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)

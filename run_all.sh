@@ -134,11 +134,12 @@ if want stage2; then
   stage2_as jump_in_place_springs jump_in_place springs 1000000 $s2 --imitation-steps 0
   stage2_as jump_in_place_rigid jump_in_place rigid 1000000 $s2
   wait_runs
-  # jump forward: springs 0.561 m, 100 % (paper 1.301; below its stage 1's 0.856 m: it learns to hop
-  # forward about three times, since r_d pays travel, see README), rigid 0.779 m, 100 % (paper
-  # 1.057); 15 min each
-  stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged
-  stage2_as jump_forward_rigid jump_forward rigid 1000000 $s2 --critic-privileged
+  # jump forward, with the travel paid only up to the first landing (rewards.py) and the best of
+  # the networks scored every 10 updates kept (--select-every): springs 0.866 m, 100 % (paper
+  # 1.301; selected at update 101), rigid 0.939 m, 100 % (paper 1.057; update 411); 2 M
+  # fine-tuning steps, 30-31 min each
+  stage2_as jump_forward_springs jump_forward springs 2000000 $s2 --critic-privileged --select-every 10
+  stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10
   wait_runs
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
   # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: fine-tuning
@@ -158,9 +159,11 @@ if want rand; then
   stage1_as jump_forward_springs_rand jump_forward springs 2000000 --n-directions 16 --n-top 8 --seed 2 \
     --select-episodes 16 --randomize
   # ARS+DRL-r: stage 2 from them, on randomised robots too. On 50 randomised robots: jump in place
-  # 92 % (ARS+DRL 56 %), jump forward 100 % (ARS+DRL 82 %); ~20 min each
+  # 92 % (ARS+DRL 56 %), jump forward 98 % (ARS+DRL 94 %; nominal robot 0.888 m, the best-scored
+  # network, update 111); ~20 min each
   stage2_as jump_in_place_springs_rand jump_in_place springs 1000000 $s2 --randomize
-  stage2_as jump_forward_springs_rand jump_forward springs 1000000 $s2 --randomize --critic-privileged
+  stage2_as jump_forward_springs_rand jump_forward springs 1000000 $s2 --randomize --critic-privileged \
+    --select-every 10
   wait_runs
 fi
 

@@ -637,6 +637,34 @@ def test_ppo_end_to_end(tmp_path):
     assert [r["update"] for r in rows] == ["1", "2", "3"]
 
 
+def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
+    # --select-every: policy.pt is the network of the best select_return, not the last update's
+    import csv
+    import torch
+    import ppo
+    init = _stage1_file(tmp_path / "s1.npz")
+    run = tmp_path / "run"
+    out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "1024",
+                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
+                     "--lr", "0.01", "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run))
+    assert out.returncode == 0, out.stderr
+    rows = list(csv.DictReader(open(run / "progress.csv")))
+    scores = [float(r["select_return"]) for r in rows]
+    assert len(scores) == 4
+    best = int(np.argmax(scores))
+    assert best < len(scores) - 1  # the case in question: a later update scored lower (lr 0.01)
+    meta = ppo.load_policy(str(run / "policy.pt"))[3]["config"]
+    assert meta["selected_update"] == best + 1 and meta["selected_score"] == pytest.approx(scores[best])
+    # scoring that network again gives its score: the file holds the scored weights and normaliser
+    layers, mean, std, _ = ppo.load_policy(str(run / "policy.pt"))
+    env = Go1Env("jump_in_place", obs_noise=True, flight_flag=True, reward_stage=2)
+    seed = int(np.random.SeedSequence([1 + 30_000]).generate_state(1)[0])
+    total = go1_env.run_episode(env, ppo.Stage2Runner(layers, mean, std), seed=seed)[0]
+    env.close()
+    assert total == pytest.approx(scores[best], rel=1e-5)
+    assert torch.load(run / "checkpoint.pt", weights_only=True)["best_update"] == best + 1
+
+
 @pytest.mark.parametrize("case", ["task", "robot", "missing", "stage2_as_init"])
 def test_ppo_rejects_wrong_init(tmp_path, case):
     if case == "task":
@@ -924,6 +952,37 @@ def test_stage2_env_rewards_for_all_tasks():
             assert math.isfinite(r) and r == pytest.approx(sum(info["terms"].values()))
         env.close()
 
+
+
+@pytest.mark.parametrize("until_landing", [True, False])
+def test_jump_forward_travel_stops_paying_at_the_first_landing(monkeypatch, until_landing):
+    # rewards.py's change to Table V: r_d pays the travel x - x0 until the first jump lands, then
+    # holds the travel of that touchdown (so hopping on earns nothing); Table V's form pays x - x0
+    c = dict(rewards.STAGE2["jump_forward"], d_until_landing=until_landing)
+    monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
+    import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
+    _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
+    obs, info = env.reset(seed=0)
+    controller = make(env)
+    controller.reset()
+    paid_after, moved_after = [], []
+    for k in range(env.max_steps):
+        action, landing = controller.act(obs, info)
+        obs, _, term, trunc, info = env.step(action, landing=landing)
+        travel = env.x - env.x0
+        if until_landing and env.first_landing_forward is not None:
+            paid_after.append(info["terms"]["r_d"])
+            moved_after.append(travel)
+            travel = env.first_landing_forward[0]
+        assert info["terms"]["r_d"] == pytest.approx(c["k_d"] * min(max(travel, 0.0), c["d_max"]))
+        if term or trunc:
+            break
+    env.close()
+    assert info["metrics"]["jumps"] >= 1
+    if until_landing:  # held after the touchdown while the trunk still moved
+        assert len(paid_after) > 10 and max(paid_after) == min(paid_after) > 0.0
+        assert max(moved_after) - min(moved_after) > 1e-3
 
 # --- domain randomisation (paper Table II) ----------------------------------------------------------
 def test_randomization_reproducible_and_in_range():
