@@ -635,7 +635,10 @@ BUTTER_B = np.array([0.0078202, 0.0156404, 0.0078202])  # 2nd-order Butterworth,
 BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
 FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
 BACKFLIP_TUCK = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])  # thighs up, calves folded
-BACKFLIP_TUCK_UNTIL = 5 * math.pi / 8  # [rad] backward rotation that ends the tuck
+# [rad] backward rotation that ends the tuck. With the authors' 5 pi / 8 (1.96 rad), ARS found a
+# flip that over-rotated onto a knee in 10 of 20 evaluation episodes (measured, see README);
+# untucking at 1.2 rad slows the turn sooner, and ARS with the same budget found one that lands.
+BACKFLIP_TUCK_UNTIL = 1.2
 
 
 class LowPassFilter:
@@ -680,7 +683,7 @@ class Stage1Controller:
       takeoff  filtered policy output, normal gains
       flight   entered when no foot touches and hdot > FLIGHT_MIN_HDOT. Jumps: homing pose.
                Pronk: the last take-off action is held until the apex (hdot <= 0), then the
-               homing pose. Back-flip: the tuck until the backward rotation reaches 5 pi / 8.
+               homing pose. Back-flip: the tuck until the backward rotation reaches BACKFLIP_TUCK_UNTIL.
       landing  entered when hdot < 0 and a foot touches. Jumps: homing pose with the softer
                landing gains to the end. Pronk: hands back to take-off at once (the authors'
                pronk), the filter restarted at the homing action. Back-flip: homing pose with

@@ -70,10 +70,12 @@ if want stage1; then
   # pronk and back-flip, springs: the same search with the Appendix-B rewards (their open
   # constants are marked "chosen here" in rewards.py), 2 M steps, ~14 min each on 2 workers.
   # pronk: 10.9 jumps in 6 s, 0.55 m per jump, apex heights of jumps 3+ within ~0.02 m, 95 %;
-  # back-flip: 45 % land a full turn (the others over-rotate and touch down on a knee)
+  # back-flip, its tuck ended at 1.2 rad of rotation (go1_env.py; with the authors' 5 pi / 8,
+  # 45 %, the others over-rotating onto a knee): 85 % land a full turn, 23 min on 1 worker
   stage1 pronk springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
   stage1 backflip springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
-  # the back-flip without springs, same budget (the paper found it hardly possible): 30 %
+  # the back-flip without springs, same budget (the paper found it hardly possible): 70 %
+  # (30 % with 5 pi / 8), 21 min on 1 worker
   stage1 backflip rigid 2000000 --n-directions 16 --n-top 8 --select-episodes 16
 fi
 
@@ -143,9 +145,11 @@ if want stage2; then
   wait_runs
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
   # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: fine-tuning
-  # falls back to standing (0 % flips, stage 1 45 %), imitation capped at 0.2 M steps; 20 min
+  # falls back to standing (0 % flips against stage 1's 85 %: with the cloning's 0.05 action noise
+  # the stage-1 flip itself lands 3 %), imitation capped at 0.2 M steps; 22 min
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
-  stage2_as backflip_springs backflip springs 1000000 $s2 --critic-privileged --imitation-steps "$(budget 200000 4096)"
+  stage2_as backflip_springs backflip springs 1000000 $s2 --critic-privileged --imitation-steps "$(budget 200000 4096)" \
+    --select-every 10
   wait_runs
 fi
 

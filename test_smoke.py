@@ -435,7 +435,10 @@ def test_behaviour_selector_phases():
     flip.act(obs, stand)
     a, _ = flip.act(obs, rising)
     assert a == pytest.approx(go1_env.BACKFLIP_TUCK)
-    turned = dict(rising, pitch_unwrapped=-2.0)  # 2 rad backwards > 5 pi / 8
+    early = dict(rising, pitch_unwrapped=-(go1_env.BACKFLIP_TUCK_UNTIL - 0.05))
+    a, _ = flip.act(obs, early)
+    assert a == pytest.approx(go1_env.BACKFLIP_TUCK)  # still tucked just short of the bound
+    turned = dict(rising, pitch_unwrapped=-2.0)  # 2 rad backwards, past the bound
     a, landing = flip.act(obs, turned)
     assert a == pytest.approx(home) and not landing
 
