@@ -683,7 +683,8 @@ class Stage1Controller:
       takeoff  filtered policy output, normal gains
       flight   entered when no foot touches and hdot > FLIGHT_MIN_HDOT. Jumps: homing pose.
                Pronk: the last take-off action is held until the apex (hdot <= 0), then the
-               homing pose. Back-flip: the tuck until the backward rotation reaches BACKFLIP_TUCK_UNTIL.
+               homing pose. Back-flip: the tuck until the backward rotation reaches
+               BACKFLIP_TUCK_UNTIL.
       landing  entered when hdot < 0 and a foot touches. Jumps: homing pose with the softer
                landing gains to the end. Pronk: hands back to take-off at once (the authors'
                pronk), the filter restarted at the homing action. Back-flip: homing pose with

@@ -692,6 +692,8 @@ def train(cfg):
                 phase, phase_steps = "finetune", 0
     finally:
         pool.close()
+        if select_env is not None:
+            select_env.close()
     print(f"done: {run_dir}/policy.pt", flush=True)
     return run_dir
 
