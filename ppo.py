@@ -541,6 +541,7 @@ def train(cfg):
     if cfg.imitation_steps == 0:
         phase = "finetune"
     ckpt_path, progress_path = os.path.join(run_dir, "checkpoint.pt"), os.path.join(run_dir, "progress.csv")
+    policy_path = os.path.join(run_dir, "policy.pt")
     if cfg.resume:
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
         model.load_state_dict(ck["model"])
@@ -667,7 +668,7 @@ def train(cfg):
                     row["select_return"] = select_score(select_env, model, norm, cfg.seed, cfg.select_episodes)
                     if row["select_return"] > best_score:
                         best_score, best_update = row["select_return"], update
-                        save_policy(os.path.join(run_dir, "policy.pt"), model, norm, cfg.task, cfg.robot,
+                        save_policy(policy_path, model, norm, cfg.task, cfg.robot,
                                     config | {"selected_update": update, "selected_score": best_score})
                     selected = f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_update})"
             with open(progress_path, "a", newline="") as f:
@@ -679,7 +680,7 @@ def train(cfg):
                         "best_score": best_score, "best_update": best_update, "config": json.dumps(config)}, tmp)
             os.replace(tmp, ckpt_path)
             if best_update == 0:  # nothing scored yet: policy.pt is the latest network
-                save_policy(os.path.join(run_dir, "policy.pt"), model, norm, cfg.task, cfg.robot, config)
+                save_policy(policy_path, model, norm, cfg.task, cfg.robot, config)
             eta = wall / max(env_steps, 1) * max(total_budget - env_steps, 0)
             ep = (f" | R {row['mean_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
                   f"ok {row['success']:.0%}") if eps else ""

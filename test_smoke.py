@@ -966,26 +966,25 @@ def test_jump_forward_travel_stops_paying_at_the_first_landing(monkeypatch, unti
     import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
     _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
-    obs, info = env.reset(seed=0)
-    controller = make(env)
-    controller.reset()
     paid_after, moved_after = [], []
-    for k in range(env.max_steps):
-        action, landing = controller.act(obs, info)
-        obs, _, term, trunc, info = env.step(action, landing=landing)
+
+    def check(info):
+        if "terms" not in info:  # the reset
+            return
         travel = env.x - env.x0
         if until_landing and env.first_landing_forward is not None:
             paid_after.append(info["terms"]["r_d"])
             moved_after.append(travel)
             travel = env.first_landing_forward[0]
         assert info["terms"]["r_d"] == pytest.approx(c["k_d"] * min(max(travel, 0.0), c["d_max"]))
-        if term or trunc:
-            break
+
+    info = go1_env.run_episode(env, make(env), seed=0, on_step=check)[1]
     env.close()
     assert info["metrics"]["jumps"] >= 1
     if until_landing:  # held after the touchdown while the trunk still moved
         assert len(paid_after) > 10 and max(paid_after) == min(paid_after) > 0.0
         assert max(moved_after) - min(moved_after) > 1e-3
+
 
 # --- domain randomisation (paper Table II) ----------------------------------------------------------
 def test_randomization_reproducible_and_in_range():
