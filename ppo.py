@@ -23,9 +23,11 @@ Symbols -> names: eps clip, lambda gae_lambda, w_a / w_b imitation weights.
 
 Run folder runs/<task>_<robot>_stage2_seed<seed>/: config.json, progress.csv, checkpoint.pt
 (for --resume) and policy.pt (what evaluate.py loads): the last update's network, or with
---select-every K the best of the fine-tuning networks scored every K updates (select_score).
+--select-every K the best of the fine-tuning networks scored every K updates (select_score);
+with --bc-select as well, the best-scored behaviour-cloning round's network is the first of them.
 """
 import argparse
+import copy
 import csv
 import json
 import math
@@ -63,6 +65,11 @@ class Config:
     bc_rounds: int = 5  # cloning rounds: the first driven by stage 1, the rest by the network (DAgger)
     bc_epochs: int = 10  # passes of supervised regression mu(s) -> a_ars over the data, per round
     bc_noise: float = 0.1  # std of noise added to the executed actions while cloning (DART)
+    bc_select: bool = False  # score each round's cloned network as --select-every scores (needs it);
+    # fine-tuning starts from the best, and policy.pt keeps it unless a fine-tuned network scores higher
+    freeze_norm: bool = False  # not in the paper: the observation normaliser stops updating when the
+    # cloning ends, so the cloned network's inputs keep their meaning (measured on the back-flip: the
+    # clone's normaliser moved by 50 k steps of its own rollouts alone took it from 60 % to 10 % flips)
     rollout_steps: int = 4096  # transitions per update, all workers together
     minibatch: int = 128
     epochs: int = 10
@@ -126,6 +133,9 @@ def validate(cfg):
         raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
     if cfg.select_every < 0 or cfg.select_episodes <= 0:
         raise ValueError("--select-every must be >= 0 and --select-episodes positive")
+    if cfg.bc_select and not (cfg.select_every and cfg.bc_steps):
+        raise ValueError("--bc-select needs --bc-steps and --select-every (the fine-tuned networks must be "
+                         "scored too)")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -483,7 +493,7 @@ def select_score(env, model, norm, seed, n_episodes):
     return float(np.mean([go1_env.run_episode(env, runner, seed=int(s))[0] for s in seeds]))
 
 
-def behaviour_cloning(cfg, model, norm, pool, n_workers, rng):
+def behaviour_cloning(cfg, model, norm, pool, n_workers, rng, score=None):
     """Not in the paper (an option): supervised regression of the actor's mean onto the stage-1
     controller's actions, in rounds (DAgger, Ross et al. 2011). Round 1 lets stage 1 drive; later
     rounds let the network drive while stage 1, run alongside, labels the states it reaches; each
@@ -491,11 +501,16 @@ def behaviour_cloning(cfg, model, norm, pool, n_workers, rng):
     rounds label the states the network itself reaches, which stage 1's own runs never visit.
     Measured on jump in place with springs: cloned with or without the later rounds, the network
     crouches and jumps, but its deterministic policy lets a knee touch the ground in the crouch;
-    PPO's imitation and fine-tuning phases then make it land safely."""
+    PPO's imitation and fine-tuning phases then make it land safely.
+    score(model, norm), if given (--bc-select): each round's fitted network is scored and the best
+    one, with the normaliser it was fitted with, is what the function leaves in model and norm;
+    -> its score (None without score). A round's refit can lose what the round before had learnt:
+    on the back-flip the network driving rounds 10-15 landed 58, 1, 75, 63, 30 and 25 % of its flips."""
     t0 = time.time()
     raws, targets = [], []
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
     per_round = math.ceil(cfg.bc_steps / cfg.bc_rounds / n_workers)
+    best = None  # (score, round, actor weights, normaliser n, mean, m2)
     for k in range(cfg.bc_rounds):
         parts = pool.collect(per_round, numpy_weights(model.actor), numpy_weights(model.critic),
                              model.log_std.detach().numpy().copy(), norm.mean.copy(), norm.std.copy(),
@@ -521,8 +536,20 @@ def behaviour_cloning(cfg, model, norm, pool, n_workers, rng):
         who = "stage 1" if k == 0 else "network"
         jumps = (f", {who} drove: h {np.mean([e['max_height'] for e in eps]):.3f} m, "
                  f"ok {np.mean([e['success'] for e in eps]):.0%}") if eps else ""
+        scored = ""
+        if score is not None:
+            s = score(model, norm)
+            scored = f", scored {s:.3f}"
+            if best is None or s > best[0]:
+                best = (s, k, copy.deepcopy(model.actor.state_dict()), norm.n, norm.mean.copy(), norm.m2.copy())
         print(f"behaviour cloning round {k + 1}/{cfg.bc_rounds}: {obs.shape[0]} steps, action error {err:.3f}"
-              f"{jumps}, {time.time() - t0:.0f} s", flush=True)
+              f"{jumps}{scored}, {time.time() - t0:.0f} s", flush=True)
+    if best is None:
+        return None
+    s, k, state, norm.n, norm.mean, norm.m2 = best
+    model.actor.load_state_dict(state)
+    print(f"behaviour cloning keeps round {k + 1}'s network (scored {s:.3f})", flush=True)
+    return s
 
 
 def train(cfg):
@@ -538,6 +565,13 @@ def train(cfg):
     norm = RunningNorm(OBS_DIM_FLIGHT)
     update, env_steps, phase, phase_steps, wall_offset = 0, 0, "imitation", 0, 0.0
     best_score, best_update, select_env = -math.inf, 0, None
+
+    def selection_env():  # made once, in this process, while the workers wait
+        nonlocal select_env
+        if select_env is None:
+            select_env = Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, flight_flag=True,
+                                reward_stage=2, randomize=cfg.randomize, rand_level=cfg.rand_level)
+        return select_env
     if cfg.imitation_steps == 0:
         phase = "finetune"
     ckpt_path, progress_path = os.path.join(run_dir, "checkpoint.pt"), os.path.join(run_dir, "progress.csv")
@@ -574,7 +608,14 @@ def train(cfg):
     t_start = time.time() - wall_offset
     try:
         if cfg.bc_steps > 0 and not cfg.resume:
-            behaviour_cloning(cfg, model, norm, pool, n_workers, rng)
+            clone_score = behaviour_cloning(cfg, model, norm, pool, n_workers, rng,
+                                            score=(lambda m, n: select_score(selection_env(), m, n, cfg.seed,
+                                                                             cfg.select_episodes))
+                                            if cfg.bc_select else None)
+            if clone_score is not None:  # the clone is the first candidate (update 0)
+                best_score = clone_score
+                save_policy(policy_path, model, norm, cfg.task, cfg.robot,
+                            config | {"selected_update": 0, "selected_score": best_score})
         while True:
             budget = cfg.imitation_steps if phase == "imitation" else cfg.finetune_steps
             if phase_steps >= budget:
@@ -636,7 +677,8 @@ def train(cfg):
             if not finite:
                 raise RuntimeError(f"the update made the network non-finite at update {update}; "
                                    "the last good checkpoint is kept")
-            norm.update(cat("obs_raw"))
+            if not (cfg.freeze_norm and cfg.bc_steps):
+                norm.update(cat("obs_raw"))
             update += 1
             env_steps += N
             phase_steps += N
@@ -661,11 +703,7 @@ def train(cfg):
             if cfg.select_every and phase == "finetune":
                 finetune_updates = math.ceil(phase_steps / N)
                 if finetune_updates % cfg.select_every == 0 or phase_steps >= cfg.finetune_steps:
-                    if select_env is None:  # in this process, while the workers wait
-                        select_env = Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise,
-                                            flight_flag=True, reward_stage=2, randomize=cfg.randomize,
-                                            rand_level=cfg.rand_level)
-                    row["select_return"] = select_score(select_env, model, norm, cfg.seed, cfg.select_episodes)
+                    row["select_return"] = select_score(selection_env(), model, norm, cfg.seed, cfg.select_episodes)
                     if row["select_return"] > best_score:
                         best_score, best_update = row["select_return"], update
                         save_policy(policy_path, model, norm, cfg.task, cfg.robot,
@@ -679,7 +717,7 @@ def train(cfg):
                         "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "wall_time": wall,
                         "best_score": best_score, "best_update": best_update, "config": json.dumps(config)}, tmp)
             os.replace(tmp, ckpt_path)
-            if best_update == 0:  # nothing scored yet: policy.pt is the latest network
+            if best_score == -math.inf:  # nothing scored yet: policy.pt is the latest network
                 save_policy(policy_path, model, norm, cfg.task, cfg.robot, config)
             eta = wall / max(env_steps, 1) * max(total_budget - env_steps, 0)
             ep = (f" | R {row['mean_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "

@@ -668,6 +668,49 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
     assert torch.load(run / "checkpoint.pt", weights_only=True)["best_update"] == best + 1
 
 
+def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
+    # --bc-select: each cloning round's network is scored; fine-tuning starts from the best one,
+    # and policy.pt stays that clone (selected_update 0) unless a fine-tuned network scores higher
+    import csv
+    import re
+    import ppo
+    init = _stage1_file(tmp_path / "s1.npz")
+    run = tmp_path / "run"
+    out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "256",
+                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
+                     "--bc-steps", "900", "--bc-rounds", "3", "--bc-epochs", "2", "--bc-select",
+                     "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run))
+    assert out.returncode == 0, out.stderr
+    scores = [float(x) for x in re.findall(r"round \d/3: .*scored ([-\d.]+)", out.stdout)]
+    assert len(scores) == 3
+    kept = int(re.search(r"keeps round (\d)'s network", out.stdout).group(1))
+    assert kept == int(np.argmax(scores)) + 1
+    tuned = float(list(csv.DictReader(open(run / "progress.csv")))[-1]["select_return"])
+    meta = ppo.load_policy(str(run / "policy.pt"))[3]["config"]
+    if max(scores) >= tuned:
+        assert meta["selected_update"] == 0 and meta["selected_score"] == pytest.approx(max(scores), abs=1e-3)
+    else:
+        assert meta["selected_update"] == 1 and meta["selected_score"] == pytest.approx(tuned)
+
+
+@pytest.mark.parametrize("freeze", [False, True])
+def test_ppo_freeze_norm_keeps_the_clones_normaliser(tmp_path, freeze):
+    # --freeze-norm: after the cloning, fine-tuning's rollouts no longer move the normaliser
+    import torch
+    import ppo
+    init = _stage1_file(tmp_path / "s1.npz")
+    run = tmp_path / "run"
+    out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "512",
+                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
+                     "--bc-steps", "400", "--bc-rounds", "1", "--bc-epochs", "1", "--run-dir", str(run),
+                     *(["--freeze-norm"] if freeze else []))
+    assert out.returncode == 0, out.stderr
+    ck = torch.load(run / "checkpoint.pt", weights_only=True)
+    assert ck["norm_n"] == (400 if freeze else 400 + 512)
+    mean = ppo.load_policy(str(run / "policy.pt"))[1]
+    assert np.allclose(mean, ck["norm_mean"].numpy())
+
+
 @pytest.mark.parametrize("case", ["task", "robot", "missing", "stage2_as_init"])
 def test_ppo_rejects_wrong_init(tmp_path, case):
     if case == "task":
@@ -823,6 +866,7 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--finetune-steps", "-5"], "must be zero or positive"),
     (["--imitation-steps", "0", "--finetune-steps", "0"], "must be positive"),
     (["--workers", "-2"], "must be positive"),
+    (["--bc-select", "--bc-steps", "400"], "--bc-select needs"),
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
