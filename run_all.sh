@@ -144,12 +144,17 @@ if want stage2; then
   stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10
   wait_runs
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
-  # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: fine-tuning
-  # falls back to standing (0 % flips against stage 1's 85 %: with the cloning's 0.05 action noise
-  # the stage-1 flip itself lands 3 %), imitation capped at 0.2 M steps; 22 min
+  # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: 45 % of
+  # flips land (target 80 %; stage 1 85 %), 22 min. The stage-1 flip fails under small action noise
+  # (0.01 -> 61 %), so: cloning without noise in 15 longer rounds, the best-scored round's network
+  # kept (--bc-select, 16 scoring episodes), the normaliser frozen from then on (--freeze-norm),
+  # no imitation stage, fine-tuning with std 0.01, lr 2e-5 and 16 k-step rollouts (lr 5e-5 or 2e-4:
+  # no flips after 1-3 updates), every update scored
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
-  stage2_as backflip_springs backflip springs 1000000 $s2 --critic-privileged --imitation-steps "$(budget 200000 4096)" \
-    --select-every 10
+  stage2_as backflip_springs backflip springs 600000 $s2 --critic-privileged --imitation-steps 0 \
+    --bc-steps "$(budget 450000 400)" --bc-rounds "$(budget 15 2)" --bc-epochs 20 --bc-noise 0 --bc-select \
+    --select-episodes "$(budget 16 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
+    --rollout-steps "$(budget 16384 256)" --select-every 1
   wait_runs
 fi
 
