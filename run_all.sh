@@ -137,10 +137,11 @@ if want stage2; then
   stage2_as jump_in_place_rigid jump_in_place rigid 1000000 $s2
   wait_runs
   # jump forward, with the travel paid only up to the first landing (rewards.py) and the best of
-  # the networks scored every 10 updates kept (--select-every): springs 0.866 m, 100 % (paper
-  # 1.301; selected at update 101), rigid 0.939 m, 100 % (paper 1.057; update 411); 2 M
-  # fine-tuning steps, 30-31 min each
-  stage2_as jump_forward_springs jump_forward springs 2000000 $s2 --critic-privileged --select-every 10
+  # the networks scored every 10 updates kept (--select-every): springs 1.008 m, 100 % (paper
+  # 1.301; selected at update 101; 1 M fine-tuning steps, 15 min; the normaliser frozen after the
+  # cloning, --freeze-norm: without it, 2 M steps gave 0.866 m), rigid 0.939 m, 100 % (paper
+  # 1.057; update 411; 2 M fine-tuning steps, 31 min)
+  stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged --select-every 10 --freeze-norm
   stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10
   wait_runs
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
