@@ -129,7 +129,7 @@ s2="--bc-steps $(budget 100000 400) --bc-noise 0.05 --log-std-init -2.5"
 if want stage2; then
   # Behaviour cloning in DAgger rounds first (not the paper's default, see ppo.py), a small
   # exploration std, then the dense reward (Table V; jump in place with the h_min and a_h of
-  # rewards.py, see there). Each run: 0.1 M cloning + 1 M fine-tuning steps.
+  # rewards.py, see there). Each run: 0.1 M cloning + 1 M fine-tuning steps unless its line says otherwise.
   # jump in place: springs 1.187 m, 100 % (paper 1.206; 14 min; fine-tuning straight after the
   # cloning: with the imitation stage first, 0.6 M steps, it stalled near 0.92 m), rigid 0.871 m,
   # 100 % (paper 1.045; 20 min: its clone missed the imitation target, 0.4 M imitation steps followed)
