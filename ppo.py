@@ -136,6 +136,8 @@ def validate(cfg):
     if cfg.bc_select and not (cfg.select_every and cfg.bc_steps):
         raise ValueError("--bc-select needs --bc-steps and --select-every (the fine-tuned networks must be "
                          "scored too)")
+    if cfg.freeze_norm and not cfg.bc_steps:
+        raise ValueError("--freeze-norm needs --bc-steps (the normaliser it keeps is the cloning's)")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -608,10 +610,10 @@ def train(cfg):
     t_start = time.time() - wall_offset
     try:
         if cfg.bc_steps > 0 and not cfg.resume:
-            clone_score = behaviour_cloning(cfg, model, norm, pool, n_workers, rng,
-                                            score=(lambda m, n: select_score(selection_env(), m, n, cfg.seed,
-                                                                             cfg.select_episodes))
-                                            if cfg.bc_select else None)
+            score = None
+            if cfg.bc_select:
+                score = lambda m, n: select_score(selection_env(), m, n, cfg.seed, cfg.select_episodes)  # noqa: E731
+            clone_score = behaviour_cloning(cfg, model, norm, pool, n_workers, rng, score=score)
             if clone_score is not None:  # the clone is the first candidate (update 0)
                 best_score = clone_score
                 save_policy(policy_path, model, norm, cfg.task, cfg.robot,
@@ -677,7 +679,7 @@ def train(cfg):
             if not finite:
                 raise RuntimeError(f"the update made the network non-finite at update {update}; "
                                    "the last good checkpoint is kept")
-            if not (cfg.freeze_norm and cfg.bc_steps):
+            if not cfg.freeze_norm:
                 norm.update(cat("obs_raw"))
             update += 1
             env_steps += N

@@ -867,6 +867,7 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--imitation-steps", "0", "--finetune-steps", "0"], "must be positive"),
     (["--workers", "-2"], "must be positive"),
     (["--bc-select", "--bc-steps", "400"], "--bc-select needs"),
+    (["--freeze-norm"], "--freeze-norm needs"),
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
