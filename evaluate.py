@@ -97,7 +97,7 @@ def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False):
     controller = make(env)
     eps = [run_policy_episode(env, controller, seed + i) for i in range(episodes)]
     env.close()
-    return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": os.path.abspath(path),
+    return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": path,
             "seed": seed, "randomize": randomize, "episodes": eps, "summary": summarise(eps)}
 
 

@@ -587,7 +587,8 @@ class Go1Env:
             return rewards.stage1_reward(
                 self.task_name, self.m_max_z - self.z0, self.m_max_abs_pitch, self.m_max_drift, self.m_max_forward,
                 early, apex_rises=[h - self.z0 for h in self.apex_heights], jump_distances=self.jump_distances,
-                t_n=self.t / self.max_steps, max_z=self.m_max_z, back_pitch=self.m_max_back_pitch)
+                t_n=self.t / self.max_steps, max_z=self.m_max_z, back_pitch=self.m_max_back_pitch,
+                landed=self.task_name == "backflip" and self.episode_metrics(early)["success"])
         if self.task_name not in rewards.STAGE2:
             return 0.0, {}
         tau6 = symmetric(self._tau)

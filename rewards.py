@@ -49,6 +49,15 @@ STAGE1.update({
     ),
 })
 
+# Back-flip, changed here from the authors' (measured, see README): their b = 0.2 is paid to every
+# episode without early termination, so a flip that lands scores 2.0 and one that over-rotates onto
+# a knee 1.8: ARS and its selection hardly prefer landing (the flip found with it landed 85 %). The
+# paper calls b "a bonus if the episode ends successfully": here it is paid only when the flip lands
+# (go1_env's success: a full turn, upright, no early end), and b = 1.0 makes a landed flip worth 1.0
+# more than any failed one (the same seed and budget: 95 %). Paid to every episode without early
+# end, b = 1.0 made standing still (1.03) worth more than most flip attempts, and ARS stopped trying.
+STAGE1["backflip"].update(b=1.0, b_landed_only=True)
+
 # --- Table V: stage-2 (PPO) constants --------------------------------------------------------
 STAGE2 = {
     "jump_in_place": dict(
@@ -171,20 +180,23 @@ def stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c):
     return terms
 
 
-def stage1_reward_backflip(max_z, back_pitch, early, c):
-    """1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h."""
+def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
+    """1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h;
+    b without early termination, and with b_landed_only only if the flip landed."""
     h = normalise(max_z - c["z_ref"], c["h_max"])
     theta_n = normalise(back_pitch, 2 * math.pi)
+    paid = not early and (landed or not c.get("b_landed_only"))
     return {"r_h": c["w_h"] * h, "r_theta": c["w_theta"] * theta_n, "r_h_theta": c["w_h_theta"] * h * theta_n,
-            "r_bonus": 0.0 if early else c["b"]}
+            "r_bonus": c["b"] if paid else 0.0}
 
 
 def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
-                  max_z=0.0, back_pitch=0.0):
+                  max_z=0.0, back_pitch=0.0, landed=False):
     """Sparse stage-1 reward at the episode's end: (total, terms).
 
     Pronk and back-flip also read: apex_rises, jump_distances (per counted jump [m]), t_n (episode
-    time / time limit), max_z [m] and back_pitch (largest backward rotation [rad]).
+    time / time limit), max_z [m], back_pitch (largest backward rotation [rad]) and landed (the
+    back-flip ended as a success).
 
     rise      largest rise of the trunk over its start height [m] (h_bar)
     theta_bar largest |pitch| over the episode [rad]
@@ -206,7 +218,7 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), j
     elif task == "pronk":
         terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
     else:  # backflip
-        terms = stage1_reward_backflip(max_z, back_pitch, early, c)
+        terms = stage1_reward_backflip(max_z, back_pitch, early, landed, c)
     return sum(terms.values()), terms
 
 

@@ -71,11 +71,13 @@ if want stage1; then
   # constants are marked "chosen here" in rewards.py), 2 M steps, ~14 min each on 2 workers.
   # pronk: 10.9 jumps in 6 s, 0.55 m per jump, apex heights of jumps 3+ within ~0.02 m, 95 %;
   # back-flip, its tuck ended at 1.2 rad of rotation (go1_env.py; with the authors' 5 pi / 8,
-  # 45 %, the others over-rotating onto a knee): 85 % land a full turn, 23 min on 1 worker
+  # 45 %, the others over-rotating onto a knee) and its end bonus paid only for a landed flip
+  # (rewards.py; with the authors' bonus for any episode without early end, 85 %): 95 % land a
+  # full turn, 22 min on 1 worker
   stage1 pronk springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
   stage1 backflip springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
-  # the back-flip without springs, same budget (the paper found it hardly possible): 70 %
-  # (30 % with 5 pi / 8), 21 min on 1 worker
+  # the back-flip without springs, same budget (the paper found it hardly possible): 10 % (70 %
+  # with the authors' bonus, 30 % with 5 pi / 8 as well), 20 min on 1 worker
   stage1 backflip rigid 2000000 --n-directions 16 --n-top 8 --select-episodes 16
 fi
 
@@ -145,16 +147,17 @@ if want stage2; then
   stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10
   wait_runs
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
-  # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: 45 % of
-  # flips land (target 80 %; stage 1 85 %), 22 min. The stage-1 flip fails under small action noise
-  # (0.01 -> 61 %), so: cloning without noise in 15 longer rounds, the best-scored round's network
-  # kept (--bc-select, 16 scoring episodes), the normaliser frozen from then on (--freeze-norm),
-  # no imitation stage, fine-tuning with std 0.01, lr 2e-5 and 16 k-step rollouts (lr 5e-5 or 2e-4:
-  # no flips after 1-3 updates), every update scored
+  # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: 95 % of
+  # flips land (target 80 %; stage 1 95 %; 85 % on seeds 2000-2019), update 7 kept, 24 min. The
+  # stage-1 flip fails under small action noise (0.01 -> 61 %, measured on an earlier flip), so:
+  # cloning without noise in 15 longer rounds, the best-scored round's network kept (--bc-select),
+  # the normaliser frozen from then on (--freeze-norm), no imitation stage, fine-tuning with std
+  # 0.01, lr 2e-5 and 16 k-step rollouts (lr 5e-5 or 2e-4: no flips after 1-3 updates), every
+  # update scored on 32 episodes (with 16 it kept update 27, 75 %)
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
   stage2_as backflip_springs backflip springs 600000 $s2 --critic-privileged --imitation-steps 0 \
     --bc-steps "$(budget 450000 400)" --bc-rounds "$(budget 15 2)" --bc-epochs 20 --bc-noise 0 --bc-select \
-    --select-episodes "$(budget 16 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
+    --select-episodes "$(budget 32 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
     --rollout-steps "$(budget 16384 256)" --select-every 1
   wait_runs
 fi
@@ -197,7 +200,7 @@ if want report; then
   for d in "$RESULTS_DIR"/*/; do
     name=$(basename "$d")
     [ "$name" = "figures" ] && continue
-    # the stage that succeeds more often (stage 2 on a tie); the back-flip's stage 2 stands still
+    # the stage that succeeds more often (stage 2 on a tie)
     f=$(python -c 'import json, os, sys
 best, rate = "", -1.0
 for name in ("stage2", "stage1"):

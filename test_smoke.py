@@ -946,9 +946,39 @@ def test_backflip_stage1_by_hand():
     assert terms["r_h"] == pytest.approx(0.4 * h) and terms["r_theta"] == pytest.approx(0.4 * th)
     assert terms["r_h_theta"] == pytest.approx(h * th) and terms["r_bonus"] == 0.0
     _, terms = rewards.stage1_reward("backflip", 0.2, 0.0, 0.0, 0.0, early=False, max_z=0.9,
-                                     back_pitch=7.0)
+                                     back_pitch=7.0, landed=True)
     assert terms["r_h"] == pytest.approx(0.4) and terms["r_theta"] == pytest.approx(0.4)
-    assert terms["r_bonus"] == pytest.approx(0.2)
+    assert terms["r_bonus"] == pytest.approx(1.0)
+    # the bonus pays a landed flip only: a full turn that ends on a knee without early end earns none
+    _, terms = rewards.stage1_reward("backflip", 0.2, 0.0, 0.0, 0.0, early=False, max_z=0.9,
+                                     back_pitch=7.0, landed=False)
+    assert terms["r_bonus"] == 0.0
+    _, terms = rewards.stage1_reward("backflip", 0.2, 0.0, 0.0, 0.0, early=True, max_z=0.9,
+                                     back_pitch=7.0, landed=True)
+    assert terms["r_bonus"] == 0.0
+
+
+def test_backflip_stage1_bonus_follows_the_episode_success():
+    """The env hands the reward its own success verdict: the bonus is paid exactly when the flip
+    lands. The committed stage-1 flip lands on evaluation seed 1000 and not on 1006."""
+    params, _ = go1_env.load_stage1(os.path.join(HERE, "results", "backflip_springs", "stage1.npz"))
+    env = Go1Env("backflip", obs_noise=True)
+    flip = go1_env.Stage1Controller(params, env.home_action, "backflip")
+    seen = set()
+    for seed in (1000, 1006):
+        total, info, _ = go1_env.run_episode(env, flip, seed=seed)
+        landed = info["metrics"]["success"]
+        seen.add(landed)
+        assert info["terms"]["r_bonus"] == (rewards.STAGE1["backflip"]["b"] if landed else 0.0)
+        assert total == pytest.approx(sum(info["terms"].values()))
+    assert seen == {True, False}
+    obs, info = env.reset(seed=0)
+    done = False
+    while not done:  # the homing pose held: no flip and no early end, still no bonus
+        obs, r, term, trunc, info = env.step(env.home_action)
+        done = term or trunc
+    assert not info["metrics"]["success"] and info["terms"]["r_bonus"] == 0.0
+    env.close()
 
 
 def test_pronk_and_backflip_stage2_terms_by_hand():
