@@ -960,12 +960,12 @@ def test_backflip_stage1_by_hand():
 
 def test_backflip_stage1_bonus_follows_the_episode_success():
     """The env hands the reward its own success verdict: the bonus is paid exactly when the flip
-    lands. The committed stage-1 flip lands on evaluation seed 1000 and not on 1006."""
+    lands. The committed stage-1 flip lands on evaluation seed 1000 and not on 1019 (eval_stage1.json)."""
     params, _ = go1_env.load_stage1(os.path.join(HERE, "results", "backflip_springs", "stage1.npz"))
     env = Go1Env("backflip", obs_noise=True)
     flip = go1_env.Stage1Controller(params, env.home_action, "backflip")
     seen = set()
-    for seed in (1000, 1006):
+    for seed in (1000, 1019):
         total, info, _ = go1_env.run_episode(env, flip, seed=seed)
         landed = info["metrics"]["success"]
         seen.add(landed)
