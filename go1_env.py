@@ -231,7 +231,8 @@ class Go1Env:
     """Unitree Go1 jumping world with a Gymnasium-style API (without gym)."""
 
     def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False,
-                 reward_stage=1, render=False, spring_params=None, randomize=False, rand_level=1.0):
+                 reward_stage=1, render=False, spring_params=None, randomize=False, rand_level=1.0,
+                 h_until_landing=False):
         self.task_name = task
         self.task = check_task(task)
         if reward_stage not in (1, 2):
@@ -241,6 +242,7 @@ class Go1Env:
         self.obs_noise = bool(obs_noise)
         self.flight_flag = bool(flight_flag)
         self.reward_stage = reward_stage
+        self.h_until_landing = bool(h_until_landing)  # stage 2's r_h stops paying at the first landing
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.act_dim = ACT_DIM
@@ -599,10 +601,16 @@ class Go1Env:
             self._jumps_rewarded = len(self.apex_heights)
             landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
         forward, d_bar = self.x - self.x0, self.m_max_forward
-        if rewards.STAGE2[self.task_name].get("d_until_landing") and self.first_landing_forward:
+        c = rewards.STAGE2[self.task_name]
+        if c.get("d_flight"):  # the first jump's flight distance, once it has landed
+            forward = d_bar = self.first_distance if self.first_landing_forward else 0.0
+        elif c.get("d_until_landing") and self.first_landing_forward:
             forward, d_bar = self.first_landing_forward  # travel stops paying once the jump lands
+        h = self.z
+        if self.h_until_landing and self.first_landing_forward:
+            h = 0.0  # below any h_min: r_h pays nothing once the first jump has landed
         return rewards.stage2_reward(
-            self.task_name, self.z, self._step_force, abs(self.x - self.x0), forward, delta,
+            self.task_name, h, self._step_force, abs(self.x - self.x0), forward, delta,
             self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, d_bar,
             energy=self._step_energy, landed_jumps=landed, back_pitch=-(self.pitch_unwrapped - self.pitch0),
             max_back_pitch=self.m_max_back_pitch)

@@ -88,6 +88,9 @@ class Config:
     # policy on select_episodes fixed-seed episodes; policy.pt keeps the best scored (as ars.py does);
     # 0 = policy.pt is the last update's network
     select_episodes: int = 8
+    h_until_landing: bool = False  # not in the paper: r_h pays nothing once the first jump has landed
+    # (jump tasks; used for the rigid jump in place, whose fine-tuning otherwise learned a second
+    # jump after landing that crashed 80 % of the time, because r_h pays height at every step)
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
@@ -138,6 +141,8 @@ def validate(cfg):
                          "scored too)")
     if cfg.freeze_norm and not cfg.bc_steps:
         raise ValueError("--freeze-norm needs --bc-steps (the normaliser it keeps is the cloning's)")
+    if cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"):
+        raise ValueError(f"--h-until-landing is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -265,7 +270,8 @@ class RolloutWorker:
         self.cfg = cfg_dict
         self.env = Go1Env(cfg_dict["task"], springs=cfg_dict["robot"] == "springs", obs_noise=cfg_dict["obs_noise"],
                           seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2,
-                          randomize=cfg_dict["randomize"], rand_level=cfg_dict["rand_level"])
+                          randomize=cfg_dict["randomize"], rand_level=cfg_dict["rand_level"],
+                          h_until_landing=cfg_dict["h_until_landing"])
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
         self.rng = np.random.default_rng([cfg_dict["seed"], index])
         self.obs = None
@@ -572,7 +578,8 @@ def train(cfg):
         nonlocal select_env
         if select_env is None:
             select_env = Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, flight_flag=True,
-                                reward_stage=2, randomize=cfg.randomize, rand_level=cfg.rand_level)
+                                reward_stage=2, randomize=cfg.randomize, rand_level=cfg.rand_level,
+                                h_until_landing=cfg.h_until_landing)
         return select_env
     if cfg.imitation_steps == 0:
         phase = "finetune"

@@ -98,12 +98,19 @@ fi
 # A PPO run is not the same for 1 and 2 workers (each worker carries its episodes over updates),
 # so the committed policies were trained with one worker each, two runs side by side on the two
 # cores. stage2_as NAME TASK ROBOT FINETUNE_STEPS [flags]: from $RESULTS_DIR/NAME/stage1.npz,
-# in the background, its output in $RUN/NAME/stage2.log; wait_runs waits for all of them.
+# in the background as soon as fewer than $SLOTS runs are going (the lines below are ordered
+# longest first), its output in $RUN/NAME/stage2.log; wait_runs waits for all of them.
+SLOTS=${SLOTS:-2}
+failed_runs=0
+free_slot() {  # wait until fewer than $SLOTS background runs are going
+  while [ "$(jobs -rp | wc -l)" -ge "$SLOTS" ]; do wait -n || failed_runs=1; done
+}
 stage2_as() {
   local name=$1 task=$2 robot=$3 fine=$4; shift 4
   local dir="$RUN/$name/stage2" log="$RUN/$name/stage2.log"
   if [ -f "$RESULTS_DIR/$name/stage2.pt" ] && [ "$SMOKE" != "1" ]; then
     echo "= $RESULTS_DIR/$name/stage2.pt exists, skipping"; return; fi
+  free_slot
   local resume=""; if [ -f "$dir/checkpoint.pt" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
   mkdir -p "$RUN/$name"
   local cmd=(python ppo.py --task "$task" --robot "$robot" --init "$RESULTS_DIR/$name/stage1.npz" --seed 1
@@ -121,9 +128,9 @@ stage2_as() {
   ) &
 }
 wait_runs() {  # wait for the background runs; fail if any of them failed
-  local failed=0 pid
-  for pid in $(jobs -p); do wait "$pid" || failed=1; done
-  [ "$failed" = 0 ] || { echo "a stage-2 run failed"; exit 1; }
+  local pid
+  for pid in $(jobs -p); do wait "$pid" || failed_runs=1; done
+  [ "$failed_runs" = 0 ] || { echo "a stage-2 run failed"; exit 1; }
 }
 trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
 
@@ -131,34 +138,37 @@ s2="--bc-steps $(budget 100000 400) --bc-noise 0.05 --log-std-init -2.5"
 if want stage2; then
   # Behaviour cloning in DAgger rounds first (not the paper's default, see ppo.py), a small
   # exploration std, then the dense reward (Table V; jump in place with the h_min and a_h of
-  # rewards.py, see there). Each run: 0.1 M cloning + 1 M fine-tuning steps unless its line says otherwise.
-  # jump in place: springs 1.187 m, 100 % (paper 1.206; 14 min; fine-tuning straight after the
-  # cloning: with the imitation stage first, 0.6 M steps, it stalled near 0.92 m), rigid 0.871 m,
-  # 100 % (paper 1.045; 20 min: its clone missed the imitation target, 0.4 M imitation steps followed)
-  stage2_as jump_in_place_springs jump_in_place springs 1000000 $s2 --imitation-steps 0
-  stage2_as jump_in_place_rigid jump_in_place rigid 1000000 $s2
-  wait_runs
+  # rewards.py, see there). Each run: 0.1 M cloning + 1 M fine-tuning steps unless its line says
+  # otherwise. Two runs at a time, the longest first.
+  # jump in place, rigid: 1.024 m, 100 % (paper 1.045; 41 min). Straight to fine-tuning, the
+  # normaliser frozen, the best of every 10 updates kept, and r_h paid only up to the first landing
+  # (--h-until-landing): paid after it, the run learned a second jump that crashed in 80 % of the
+  # episodes (1.008 m, 2 M steps); without any of these flags, 1 M steps gave 0.871 m
+  stage2_as jump_in_place_rigid jump_in_place rigid 2600000 $s2 --imitation-steps 0 --freeze-norm \
+    --select-every 10 --h-until-landing
   # jump forward, with the travel paid only up to the first landing (rewards.py) and the best of
   # the networks scored every 10 updates kept (--select-every): springs 1.008 m, 100 % (paper
   # 1.301; selected at update 101; 1 M fine-tuning steps, 15 min; the normaliser frozen after the
   # cloning, --freeze-norm: without it, 2 M steps gave 0.866 m), rigid 0.939 m, 100 % (paper
   # 1.057; update 411; 2 M fine-tuning steps, 31 min)
-  stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged --select-every 10 --freeze-norm
   stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10
-  wait_runs
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
-  # above the imitation target, so the whole 1 M imitation budget runs first). Back-flip: 95 % of
-  # flips land (target 80 %; stage 1 95 %; 85 % on seeds 2000-2019), update 7 kept, 24 min. The
-  # stage-1 flip fails under small action noise (0.01 -> 61 %, measured on an earlier flip), so:
-  # cloning without noise in 15 longer rounds, the best-scored round's network kept (--bc-select),
-  # the normaliser frozen from then on (--freeze-norm), no imitation stage, fine-tuning with std
-  # 0.01, lr 2e-5 and 16 k-step rollouts (lr 5e-5 or 2e-4: no flips after 1-3 updates), every
-  # update scored on 32 episodes (with 16 it kept update 27, 75 %)
+  # above the imitation target, so the whole 1 M imitation budget runs first)
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
+  # Back-flip: 95 % of flips land (target 80 %; stage 1 95 %; 85 % on seeds 2000-2019), update 7
+  # kept, 24 min. The stage-1 flip fails under small action noise (0.01 -> 61 %, measured on an
+  # earlier flip), so: cloning without noise in 15 longer rounds, the best-scored round's network
+  # kept (--bc-select), the normaliser frozen from then on (--freeze-norm), no imitation stage,
+  # fine-tuning with std 0.01, lr 2e-5 and 16 k-step rollouts (lr 5e-5 or 2e-4: no flips after 1-3
+  # updates), every update scored on 32 episodes (with 16 it kept update 27, 75 %)
   stage2_as backflip_springs backflip springs 600000 $s2 --critic-privileged --imitation-steps 0 \
     --bc-steps "$(budget 450000 400)" --bc-rounds "$(budget 15 2)" --bc-epochs 20 --bc-noise 0 --bc-select \
     --select-episodes "$(budget 32 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
     --rollout-steps "$(budget 16384 256)" --select-every 1
+  stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged --select-every 10 --freeze-norm
+  # jump in place, springs: 1.187 m, 100 % (paper 1.206; 14 min; fine-tuning straight after the
+  # cloning: with the imitation stage first, 0.6 M steps, it stalled near 0.92 m)
+  stage2_as jump_in_place_springs jump_in_place springs 1000000 $s2 --imitation-steps 0
   wait_runs
 fi
 

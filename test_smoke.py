@@ -868,6 +868,7 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--workers", "-2"], "must be positive"),
     (["--bc-select", "--bc-steps", "400"], "--bc-select needs"),
     (["--freeze-norm"], "--freeze-norm needs"),
+    (["--task", "pronk", "--h-until-landing"], "--h-until-landing is for the single jumps"),
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
@@ -1032,33 +1033,72 @@ def test_stage2_env_rewards_for_all_tasks():
 
 
 
-@pytest.mark.parametrize("until_landing", [True, False])
-def test_jump_forward_travel_stops_paying_at_the_first_landing(monkeypatch, until_landing):
-    # rewards.py's change to Table V: r_d pays the travel x - x0 until the first jump lands, then
-    # holds the travel of that touchdown (so hopping on earns nothing); Table V's form pays x - x0
-    c = dict(rewards.STAGE2["jump_forward"], d_until_landing=until_landing)
+@pytest.mark.parametrize("rule", ["flight", "until_landing", "table_v"])
+def test_jump_forward_travel_paid(monkeypatch, rule):
+    # rewards.py's options for jump forward's r_d. flight: nothing until the first jump lands, then
+    # its flight distance (take-off to touchdown) to the end; until_landing: the trunk's travel
+    # x - x0 until the first landing, then the travel of that touchdown; Table V: x - x0 throughout
+    c = dict(rewards.STAGE2["jump_forward"], d_flight=rule == "flight", d_until_landing=rule == "until_landing")
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
     import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
     _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
-    paid_after, moved_after = [], []
+    paid_before, paid_after, moved_after = [], [], []
 
     def check(info):
         if "terms" not in info:  # the reset
             return
         travel = env.x - env.x0
-        if until_landing and env.first_landing_forward is not None:
-            paid_after.append(info["terms"]["r_d"])
+        landed = env.first_landing_forward is not None
+        (paid_after if landed else paid_before).append(info["terms"]["r_d"])
+        if landed:
             moved_after.append(travel)
+        if rule == "flight":
+            travel = env.first_distance if landed else 0.0
+        elif rule == "until_landing" and landed:
             travel = env.first_landing_forward[0]
         assert info["terms"]["r_d"] == pytest.approx(c["k_d"] * min(max(travel, 0.0), c["d_max"]))
 
     info = go1_env.run_episode(env, make(env), seed=0, on_step=check)[1]
     env.close()
-    assert info["metrics"]["jumps"] >= 1
-    if until_landing:  # held after the touchdown while the trunk still moved
-        assert len(paid_after) > 10 and max(paid_after) == min(paid_after) > 0.0
-        assert max(moved_after) - min(moved_after) > 1e-3
+    m = info["metrics"]
+    assert m["jumps"] >= 1 and len(paid_after) > 10 and max(moved_after) - min(moved_after) > 1e-3
+    if rule == "table_v":  # paid while the trunk moves on
+        assert max(paid_after) > min(paid_after)
+    else:  # held after the touchdown while the trunk still moved
+        assert max(paid_after) == min(paid_after) > 0.0
+    if rule == "flight":  # the held pay is the reported distance, and nothing before the landing
+        assert max(paid_before) == 0.0 and paid_after[0] == pytest.approx(c["k_d"] * m["distance"])
+        assert info["terms"]["r_bonus"] == pytest.approx(c["b"] * (m["max_height"] + m["distance"]))
+
+
+@pytest.mark.parametrize("h_until_landing", [True, False])
+def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_until_landing):
+    # ppo.py --h-until-landing: r_h pays the trunk height until the first jump lands, nothing after.
+    # h_min 0.2 here, so that the standing robot after the landing would be paid without the flag
+    c = dict(rewards.STAGE2["jump_in_place"], h_min=0.2)
+    monkeypatch.setitem(rewards.STAGE2, "jump_in_place", c)
+    import evaluate  # the committed rigid stage-1 jump drives: one jump, then it stands
+    _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_in_place_rigid/stage1.npz"))
+    env = Go1Env("jump_in_place", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
+                 h_until_landing=h_until_landing)
+    before, after = [], []
+
+    def check(info):
+        if "terms" not in info:  # the reset
+            return
+        paid = c["a_h"] * env.z if c["h_min"] <= env.z <= c["h_max"] else 0.0
+        if env.first_landing_forward is None:
+            before.append(paid)
+        else:
+            after.append(paid)
+            paid = 0.0 if h_until_landing else paid
+        assert info["terms"]["r_h"] == pytest.approx(paid)
+
+    info = go1_env.run_episode(env, make(env), seed=0, on_step=check)[1]
+    env.close()
+    assert info["metrics"]["jumps"] >= 1 and len(after) > 10
+    assert max(before) > 0.0 and max(after) > 0.0  # the test saw r_h paid both before and after
 
 
 # --- domain randomisation (paper Table II) ----------------------------------------------------------
