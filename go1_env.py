@@ -232,7 +232,7 @@ class Go1Env:
 
     def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False,
                  reward_stage=1, render=False, spring_params=None, randomize=False, rand_level=1.0,
-                 h_until_landing=False):
+                 h_until_landing=False, d_flight=False):
         self.task_name = task
         self.task = check_task(task)
         if reward_stage not in (1, 2):
@@ -243,6 +243,7 @@ class Go1Env:
         self.flight_flag = bool(flight_flag)
         self.reward_stage = reward_stage
         self.h_until_landing = bool(h_until_landing)  # stage 2's r_h stops paying at the first landing
+        self.d_flight = bool(d_flight)  # jump forward's stage-2 d is the first jump's flight distance
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.act_dim = ACT_DIM
@@ -602,7 +603,7 @@ class Go1Env:
             landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
         forward, d_bar = self.x - self.x0, self.m_max_forward
         c = rewards.STAGE2[self.task_name]
-        if c.get("d_flight"):  # the first jump's flight distance, once it has landed
+        if self.d_flight and self.task_name == "jump_forward":  # the first flight, once landed; 0 before
             forward = d_bar = self.first_distance if self.first_landing_forward else 0.0
         elif c.get("d_until_landing") and self.first_landing_forward:
             forward, d_bar = self.first_landing_forward  # travel stops paying once the jump lands

@@ -91,6 +91,11 @@ class Config:
     h_until_landing: bool = False  # not in the paper: r_h pays nothing once the first jump has landed
     # (jump tasks; used for the rigid jump in place, whose fine-tuning otherwise learned a second
     # jump after landing that crashed 80 % of the time, because r_h pays height at every step)
+    d_flight: bool = False  # not in the paper: jump forward's d (in r_d and the end bonus) is the
+    # first jump's flight distance, take-off to touchdown, from its touchdown on, and 0 before it.
+    # Otherwise d is the trunk's travel x - x0 up to the first landing (rewards.py), which adds the
+    # lean before take-off to the flight: the rigid jump's trunk was 1.35 m ahead at touchdown for
+    # a 0.94 m flight, so d_max = 1.3 capped r_d and a longer flight paid nothing more
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
@@ -143,6 +148,8 @@ def validate(cfg):
         raise ValueError("--freeze-norm needs --bc-steps (the normaliser it keeps is the cloning's)")
     if cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"):
         raise ValueError(f"--h-until-landing is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")
+    if cfg.d_flight and cfg.task != "jump_forward":
+        raise ValueError(f"--d-flight is for jump_forward's distance reward, not {cfg.task}")
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -271,7 +278,7 @@ class RolloutWorker:
         self.env = Go1Env(cfg_dict["task"], springs=cfg_dict["robot"] == "springs", obs_noise=cfg_dict["obs_noise"],
                           seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2,
                           randomize=cfg_dict["randomize"], rand_level=cfg_dict["rand_level"],
-                          h_until_landing=cfg_dict["h_until_landing"])
+                          h_until_landing=cfg_dict["h_until_landing"], d_flight=cfg_dict["d_flight"])
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
         self.rng = np.random.default_rng([cfg_dict["seed"], index])
         self.obs = None
@@ -579,7 +586,7 @@ def train(cfg):
         if select_env is None:
             select_env = Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, flight_flag=True,
                                 reward_stage=2, randomize=cfg.randomize, rand_level=cfg.rand_level,
-                                h_until_landing=cfg.h_until_landing)
+                                h_until_landing=cfg.h_until_landing, d_flight=cfg.d_flight)
         return select_env
     if cfg.imitation_steps == 0:
         phase = "finetune"

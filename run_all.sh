@@ -147,11 +147,12 @@ if want stage2; then
   stage2_as jump_in_place_rigid jump_in_place rigid 2600000 $s2 --imitation-steps 0 --freeze-norm \
     --select-every 10 --h-until-landing
   # jump forward, with the travel paid only up to the first landing (rewards.py) and the best of
-  # the networks scored every 10 updates kept (--select-every): springs 1.008 m, 100 % (paper
-  # 1.301; selected at update 101; 1 M fine-tuning steps, 15 min; the normaliser frozen after the
-  # cloning, --freeze-norm: without it, 2 M steps gave 0.866 m), rigid 0.939 m, 100 % (paper
-  # 1.057; update 411; 2 M fine-tuning steps, 31 min)
-  stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10
+  # the networks scored every 10 updates kept (--select-every). Rigid: 1.098 m, 100 % (paper
+  # 1.057; update 490, the last; 39 min), with d the first flight's distance (--d-flight) and the
+  # normaliser frozen after the cloning (--freeze-norm). Paid the trunk's travel at the landing,
+  # capped at d_max = 1.3 m, it stopped at a 0.939 m flight (its trunk 1.35 m ahead at touchdown).
+  stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10 \
+    --freeze-norm --d-flight
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
   # above the imitation target, so the whole 1 M imitation budget runs first)
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
@@ -165,6 +166,8 @@ if want stage2; then
     --bc-steps "$(budget 450000 400)" --bc-rounds "$(budget 15 2)" --bc-epochs 20 --bc-noise 0 --bc-select \
     --select-episodes "$(budget 32 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
     --rollout-steps "$(budget 16384 256)" --select-every 1
+  # Springs: 1.008 m, 100 % (paper 1.301; update 101 of 1 M fine-tuning steps, 15 min; without
+  # --freeze-norm, 2 M steps gave 0.866 m; with --d-flight 0.815 m)
   stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged --select-every 10 --freeze-norm
   # jump in place, springs: 1.187 m, 100 % (paper 1.206; 14 min; fine-tuning straight after the
   # cloning: with the imitation stage first, 0.6 M steps, it stalled near 0.92 m)

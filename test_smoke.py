@@ -869,6 +869,7 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--bc-select", "--bc-steps", "400"], "--bc-select needs"),
     (["--freeze-norm"], "--freeze-norm needs"),
     (["--task", "pronk", "--h-until-landing"], "--h-until-landing is for the single jumps"),
+    (["--d-flight"], "--d-flight is for jump_forward"),
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
@@ -1035,14 +1036,16 @@ def test_stage2_env_rewards_for_all_tasks():
 
 @pytest.mark.parametrize("rule", ["flight", "until_landing", "table_v"])
 def test_jump_forward_travel_paid(monkeypatch, rule):
-    # rewards.py's options for jump forward's r_d. flight: nothing until the first jump lands, then
-    # its flight distance (take-off to touchdown) to the end; until_landing: the trunk's travel
-    # x - x0 until the first landing, then the travel of that touchdown; Table V: x - x0 throughout
-    c = dict(rewards.STAGE2["jump_forward"], d_flight=rule == "flight", d_until_landing=rule == "until_landing")
+    # Jump forward's r_d. until_landing (rewards.py's change to Table V): the trunk's travel x - x0
+    # until the first landing, then the travel of that touchdown; flight (ppo.py --d-flight):
+    # nothing until the first jump lands, then its flight distance (take-off to touchdown) to the
+    # end; Table V: x - x0 throughout
+    c = dict(rewards.STAGE2["jump_forward"], d_until_landing=rule != "table_v")
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
     import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
     _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
-    env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
+    env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
+                 d_flight=rule == "flight")
     paid_before, paid_after, moved_after = [], [], []
 
     def check(info):
