@@ -166,8 +166,8 @@ if want stage2; then
     --bc-steps "$(budget 450000 400)" --bc-rounds "$(budget 15 2)" --bc-epochs 20 --bc-noise 0 --bc-select \
     --select-episodes "$(budget 32 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
     --rollout-steps "$(budget 16384 256)" --select-every 1
-  # jump forward, springs: 1.008 m, 100 % (paper 1.301; update 101 of 1 M fine-tuning steps, 15 min; without
-  # --freeze-norm, 2 M steps gave 0.866 m; with --d-flight 0.815 m)
+  # jump forward, springs: 1.008 m, 100 % (paper 1.301; update 101 of 1 M fine-tuning steps,
+  # 15 min; without --freeze-norm, 2 M steps gave 0.866 m; with --d-flight 0.815 m)
   stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged --select-every 10 --freeze-norm
   # jump in place, springs: 1.187 m, 100 % (paper 1.206; 14 min; fine-tuning straight after the
   # cloning: with the imitation stage first, 0.6 M steps, it stalled near 0.92 m)
