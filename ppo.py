@@ -270,15 +270,20 @@ def ppo_loss(new_logp, old_logp, adv, clip):
 
 
 # --- rollout workers ----------------------------------------------------------------------------------
+def stage2_env(c, seed=0):
+    """The training world of a config dict: the rollout workers and the selection scoring use this
+    one constructor, so that both pay the same reward."""
+    return Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"], seed=seed, flight_flag=True,
+                  reward_stage=2, randomize=c["randomize"], rand_level=c["rand_level"],
+                  h_until_landing=c["h_until_landing"], d_flight=c["d_flight"])
+
+
 class RolloutWorker:
     """One env, its stage-1 controller (the imitation target) and the episode in progress."""
 
     def __init__(self, index, cfg_dict, stage1_params):
         self.cfg = cfg_dict
-        self.env = Go1Env(cfg_dict["task"], springs=cfg_dict["robot"] == "springs", obs_noise=cfg_dict["obs_noise"],
-                          seed=cfg_dict["seed"] * 1000 + index, flight_flag=True, reward_stage=2,
-                          randomize=cfg_dict["randomize"], rand_level=cfg_dict["rand_level"],
-                          h_until_landing=cfg_dict["h_until_landing"], d_flight=cfg_dict["d_flight"])
+        self.env = stage2_env(cfg_dict, seed=cfg_dict["seed"] * 1000 + index)
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
         self.rng = np.random.default_rng([cfg_dict["seed"], index])
         self.obs = None
@@ -584,9 +589,7 @@ def train(cfg):
     def selection_env():  # made once, in this process, while the workers wait
         nonlocal select_env
         if select_env is None:
-            select_env = Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, flight_flag=True,
-                                reward_stage=2, randomize=cfg.randomize, rand_level=cfg.rand_level,
-                                h_until_landing=cfg.h_until_landing, d_flight=cfg.d_flight)
+            select_env = stage2_env(asdict(cfg))
         return select_env
     if cfg.imitation_steps == 0:
         phase = "finetune"
