@@ -40,6 +40,7 @@ from multiprocessing.connection import wait
 import numpy as np
 
 import go1_env
+import rewards
 from go1_env import OBS_DIM, ACT_DIM, Go1Env, Stage1Controller, check_task
 
 
@@ -63,6 +64,7 @@ class Config:
     obs_noise: bool = True  # white observation noise (reference sec. 3), training and evaluation
     randomize: bool = False  # domain randomisation (Table II) in every episode, training and scoring
     rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
+    reward: str = ""  # changes to rewards.py's STAGE1 constants for this run, e.g. "h_max=0.6,d_max=2.0"
     out: str = "runs"  # parent folder of the run folder
     run_dir: str = ""  # run folder; empty = <out>/<task>_<robot>_stage1_<policy>_seed<seed>
     resume: bool = False  # continue from the run folder's checkpoint
@@ -96,6 +98,7 @@ def validate(cfg):
         raise ValueError(f"--n-top ({cfg.n_top}) cannot exceed --n-directions ({cfg.n_directions})")
     if not 0.0 <= cfg.rand_level <= 1.0:
         raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
+    rewards.constants(cfg.task, 1, cfg.reward)  # an unknown name or a bad value: one line that says so
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -200,11 +203,11 @@ def rollout(env, params, seed):
                     "metrics": info["metrics"]}
 
 
-def worker_main(index, conn, task, springs, obs_noise, randomize=False, rand_level=1.0):
+def worker_main(index, conn, task, springs, obs_noise, randomize=False, rand_level=1.0, reward=""):
     """Owns one env; answers (job_id, params, seed) with (job_id, result) until told to stop."""
     try:
         env = Go1Env(task, springs=springs, obs_noise=obs_noise, seed=index, randomize=randomize,
-                     rand_level=rand_level)
+                     rand_level=rand_level, reward=reward)
         while True:
             msg = conn.recv()
             if msg is None:
@@ -222,12 +225,12 @@ class WorkerPool:
 
     A worker that dies or raises stops the run within seconds with its index and error."""
 
-    def __init__(self, n, task, springs, obs_noise, randomize=False, rand_level=1.0):
+    def __init__(self, n, task, springs, obs_noise, randomize=False, rand_level=1.0, reward=""):
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         self.procs, self.conns = [], []
         for i in range(n):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=worker_main, args=(i, child, task, springs, obs_noise, randomize, rand_level),
+            p = ctx.Process(target=worker_main, args=(i, child, task, springs, obs_noise, randomize, rand_level, reward),
                             daemon=True)
             p.start()
             child.close()
@@ -393,7 +396,7 @@ def train(cfg):
     config = asdict(cfg) | {"workers": n_workers, "run_dir": run_dir, "stage": 1}
     write_json_atomic(os.path.join(run_dir, "config.json"), config)
 
-    pool = WorkerPool(n_workers, cfg.task, springs, cfg.obs_noise, cfg.randomize, cfg.rand_level)
+    pool = WorkerPool(n_workers, cfg.task, springs, cfg.obs_noise, cfg.randomize, cfg.rand_level, cfg.reward)
     t_start = time.time() - wall_offset
     try:
         while env_steps < cfg.max_env_steps:

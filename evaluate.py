@@ -36,6 +36,17 @@ def load_policy(path):
     return 1, meta, springs, lambda env: Stage1Controller(params, env.home_action, meta["task"])
 
 
+def training_reward(stage, meta):
+    """Go1Env options that make an episode's return the one the policy was trained on: the run's
+    reward changes (--reward) and, for stage 2, its reward flags. Files from before these options
+    existed train on the tables."""
+    config = meta.get("config") or {}
+    kw = {"reward": config.get("reward", "")}
+    if stage == 2:
+        kw.update(h_until_landing=bool(config.get("h_until_landing")), d_flight=bool(config.get("d_flight")))
+    return kw
+
+
 def run_policy_episode(env, controller, seed):
     total, info, traj = go1_env.run_episode(env, controller, seed=seed, record=True)
     m = dict(info["metrics"])
@@ -53,7 +64,8 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
     from PIL import Image
 
     stage, meta, springs, make = load_policy(policy_path)
-    env = Go1Env(meta["task"], springs=springs, obs_noise=True, flight_flag=(stage == 2), reward_stage=stage)
+    env = Go1Env(meta["task"], springs=springs, obs_noise=True, flight_flag=(stage == 2), reward_stage=stage,
+                 **training_reward(stage, meta))
     controller = make(env)
     p = env.p
     every = max(1, int(round(1.0 / (fps * go1_env.POLICY_DT))))
@@ -93,7 +105,7 @@ def summarise(episodes):
 def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False):
     stage, meta, springs, make = load_policy(path)
     env = Go1Env(meta["task"], springs=springs, obs_noise=obs_noise, flight_flag=(stage == 2),
-                 reward_stage=stage, randomize=randomize)
+                 reward_stage=stage, randomize=randomize, **training_reward(stage, meta))
     controller = make(env)
     eps = [run_policy_episode(env, controller, seed + i) for i in range(episodes)]
     env.close()

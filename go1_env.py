@@ -232,7 +232,7 @@ class Go1Env:
 
     def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False,
                  reward_stage=1, render=False, spring_params=None, randomize=False, rand_level=1.0,
-                 h_until_landing=False, d_flight=False):
+                 h_until_landing=False, d_flight=False, reward=""):
         self.task_name = task
         self.task = check_task(task)
         if reward_stage not in (1, 2):
@@ -244,6 +244,9 @@ class Go1Env:
         self.reward_stage = reward_stage
         self.h_until_landing = bool(h_until_landing)  # stage 2's r_h stops paying at the first landing
         self.d_flight = bool(d_flight)  # jump forward's stage-2 d is the first jump's flight distance
+        # the reward's constants: the table's (rewards.py) with this run's changes ("KEY=VALUE,...")
+        table = rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2
+        self.reward_c = rewards.constants(task, reward_stage, reward) if task in table or reward else None
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.act_dim = ACT_DIM
@@ -591,7 +594,7 @@ class Go1Env:
                 self.task_name, self.m_max_z - self.z0, self.m_max_abs_pitch, self.m_max_drift, self.m_max_forward,
                 early, apex_rises=[h - self.z0 for h in self.apex_heights], jump_distances=self.jump_distances,
                 t_n=self.t / self.max_steps, max_z=self.m_max_z, back_pitch=self.m_max_back_pitch,
-                landed=self.task_name == "backflip" and self.episode_metrics(early)["success"])
+                landed=self.task_name == "backflip" and self.episode_metrics(early)["success"], c=self.reward_c)
         if self.task_name not in rewards.STAGE2:
             return 0.0, {}
         tau6 = symmetric(self._tau)
@@ -602,7 +605,7 @@ class Go1Env:
             self._jumps_rewarded = len(self.apex_heights)
             landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
         forward, d_bar = self.x - self.x0, self.m_max_forward
-        c = rewards.STAGE2[self.task_name]
+        c = self.reward_c
         if self.d_flight and self.task_name == "jump_forward":  # the first flight, once landed; 0 before
             forward = d_bar = self.first_distance if self.first_landing_forward else 0.0
         elif c.get("d_until_landing") and self.first_landing_forward:
@@ -614,7 +617,7 @@ class Go1Env:
             self.task_name, h, self._step_force, abs(self.x - self.x0), forward, delta,
             self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, d_bar,
             energy=self._step_energy, landed_jumps=landed, back_pitch=-(self.pitch_unwrapped - self.pitch0),
-            max_back_pitch=self.m_max_back_pitch)
+            max_back_pitch=self.m_max_back_pitch, c=c)
 
     def episode_metrics(self, terminated=None):
         """The episode's metrics so far (see the module docstring)."""

@@ -96,6 +96,7 @@ class Config:
     # Otherwise d is the trunk's travel x - x0 up to the first landing (rewards.py), which adds the
     # lean before take-off to the flight: the rigid jump's trunk was 1.35 m ahead at touchdown for
     # a 0.94 m flight, so d_max = 1.3 capped r_d and a longer flight paid nothing more
+    reward: str = ""  # changes to rewards.py's STAGE2 constants for this run, e.g. "d_max=2.0"
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
@@ -150,6 +151,7 @@ def validate(cfg):
         raise ValueError(f"--h-until-landing is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")
     if cfg.d_flight and cfg.task != "jump_forward":
         raise ValueError(f"--d-flight is for jump_forward's distance reward, not {cfg.task}")
+    rewards.constants(cfg.task, 2, cfg.reward)  # an unknown name or a bad value: one line that says so
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -275,7 +277,7 @@ def stage2_env(c, seed=0):
     one constructor, so that both pay the same reward."""
     return Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"], seed=seed, flight_flag=True,
                   reward_stage=2, randomize=c["randomize"], rand_level=c["rand_level"],
-                  h_until_landing=c["h_until_landing"], d_flight=c["d_flight"])
+                  h_until_landing=c["h_until_landing"], d_flight=c["d_flight"], reward=c.get("reward", ""))
 
 
 class RolloutWorker:

@@ -57,8 +57,10 @@ if want stage1; then
   # jump in place, springs: 0.953 m, 100 % (target 0.90 m; seed 1 plateaued at 0.873 m, seed 2 at
   # 0.39 m after 0.85 M steps), ~19 min
   stage1 jump_in_place springs 3000000 --n-directions 16 --n-top 8 --seed 3 --select-episodes 16
-  # jump in place, rigid: 0.723 m, 95 %, ~17 min
-  stage1 jump_in_place rigid 3000000 --n-directions 16 --n-top 8
+  # jump in place, rigid: 0.723 m, 95 %, ~5 min. The file keeps the best-scored iterate, here
+  # iteration 110 of a 3 M-step run (0.84 M steps): the budget ends the run right after it, which
+  # gives the same file (a budget only stops a run) in a quarter of the time. Likewise below.
+  stage1 jump_in_place rigid 840000 --n-directions 16 --n-top 8
   # jump forward, springs: 0.856 m, 100 % (target 0.80 m), 7 min on 1 worker beside another run.
   # Seeds differ a lot here: with 3 M steps seed 1 found 0.19 m, seed 2 0.70 m, seed 3 0.64 m;
   # seed 4 was far behind after 0.8 M steps. Seed 5's best-scored iterate up to 0.85 M steps was
@@ -74,11 +76,13 @@ if want stage1; then
   # 45 %, the others over-rotating onto a knee) and its end bonus paid only for a landed flip
   # (rewards.py; with the authors' bonus for any episode without early end, 85 %): 95 % land a
   # full turn, 22 min on 1 worker
-  stage1 pronk springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
-  stage1 backflip springs 2000000 --n-directions 16 --n-top 8 --select-episodes 16
+  # (budgets end the runs after their best-scored iterates of 2 M-step runs: 120 and 320)
+  stage1 pronk springs 1870000 --n-directions 16 --n-top 8 --select-episodes 16
+  stage1 backflip springs 1380000 --n-directions 16 --n-top 8 --select-episodes 16
   # the back-flip without springs, same budget (the paper found it hardly possible): 10 % (70 %
-  # with the authors' bonus, 30 % with 5 pi / 8 as well), 20 min on 1 worker
-  stage1 backflip rigid 2000000 --n-directions 16 --n-top 8 --select-episodes 16
+  # with the authors' bonus, 30 % with 5 pi / 8 as well), 8 min on 1 worker (iteration 160 of a
+  # 2 M-step run, the budget ends the run there)
+  stage1 backflip rigid 813000 --n-directions 16 --n-top 8 --select-episodes 16
 fi
 
 # --- stage 1, policy class: linear vs MLP on jump in place, springs (paper Fig. 6) ----------------
@@ -161,8 +165,9 @@ if want stage2; then
   # earlier flip), so: cloning without noise in 15 longer rounds, the best-scored round's network
   # kept (--bc-select), the normaliser frozen from then on (--freeze-norm), no imitation stage,
   # fine-tuning with std 0.01, lr 2e-5 and 16 k-step rollouts (lr 5e-5 or 2e-4: no flips after 1-3
-  # updates), every update scored on 32 episodes (with 16 it kept update 27, 75 %)
-  stage2_as backflip_springs backflip springs 600000 $s2 --critic-privileged --imitation-steps 0 \
+  # updates), every update scored on 32 episodes (with 16 it kept update 27, 75 %). Measured in a
+  # 0.6 M-step run (37 updates, 24 min); the budget ends it after update 7 (15 min)
+  stage2_as backflip_springs backflip springs 114688 $s2 --critic-privileged --imitation-steps 0 \
     --bc-steps "$(budget 450000 400)" --bc-rounds "$(budget 15 2)" --bc-epochs 20 --bc-noise 0 --bc-select \
     --select-episodes "$(budget 32 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
     --rollout-steps "$(budget 16384 256)" --select-every 1
@@ -178,17 +183,19 @@ fi
 # --- domain randomisation (paper Sec. IV-E, Table II): ARS-r, stage 1 retrained on random robots --------
 if want rand; then
   # jump in place, springs: nominal robot 0.837 m, 100 %; 50 randomised robots 78 % (ARS 26 %);
-  # 41 min on 1 worker, ~24 min on 2
-  stage1_as jump_in_place_springs_rand jump_in_place springs 3000000 --n-directions 16 --n-top 8 --randomize
+  # iteration 280 of a 3 M-step run (41 min on 1 worker), the budget ends the run there: 28 min
+  # on 1 worker, ~17 min on 2
+  stage1_as jump_in_place_springs_rand jump_in_place springs 2110000 --n-directions 16 --n-top 8 --randomize
   # jump forward, springs, seed 2 and 16 selection episodes: nominal robot 0.817 m, 100 %;
-  # randomised robots 90 % (ARS 48 %); 30 min on 1 worker, ~17 min on 2
-  stage1_as jump_forward_springs_rand jump_forward springs 2000000 --n-directions 16 --n-top 8 --seed 2 \
+  # randomised robots 90 % (ARS 48 %); iteration 140 of a 2 M-step run (30 min on 1 worker), the
+  # budget ends the run there: 16 min on 1 worker, ~9 min on 2
+  stage1_as jump_forward_springs_rand jump_forward springs 1060000 --n-directions 16 --n-top 8 --seed 2 \
     --select-episodes 16 --randomize
   # ARS+DRL-r: stage 2 from them, on randomised robots too. On 50 randomised robots: jump in place
   # 92 % (ARS+DRL 56 %), jump forward 98 % (ARS+DRL 94 %; nominal robot 0.888 m, the best-scored
-  # network, update 111); ~20 min each
+  # network, update 111 of a 1 M-step run, which the budget ends there: 10 min; jump in place ~20 min)
   stage2_as jump_in_place_springs_rand jump_in_place springs 1000000 $s2 --randomize
-  stage2_as jump_forward_springs_rand jump_forward springs 1000000 $s2 --randomize --critic-privileged \
+  stage2_as jump_forward_springs_rand jump_forward springs 450560 $s2 --randomize --critic-privileged \
     --select-every 10
   wait_runs
 fi

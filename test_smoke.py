@@ -485,6 +485,8 @@ def test_ars_end_to_end_and_resume(tmp_path):
     (["--step-size", "0"], "must be positive"),
     (["--max-env-steps", "-3"], "must be positive"),
     (["--workers", "-1"], "must be positive"),
+    (["--reward", "h_maxx=0.6"], "unknown constant 'h_maxx'"),
+    (["--reward", "h_max=tall"], "needs a number"),
 ])
 def test_ars_bad_input(tmp_path, flags, message):
     out = run_script(*_ars_args(tmp_path / "x"), *flags)
@@ -870,6 +872,8 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--freeze-norm"], "--freeze-norm needs"),
     (["--task", "pronk", "--h-until-landing"], "--h-until-landing is for the single jumps"),
     (["--d-flight"], "--d-flight is for jump_forward"),
+    (["--reward", "k_d"], "KEY=VALUE"),
+    (["--reward", "k_d=1"], "unknown constant 'k_d' for jump_in_place"),
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
@@ -1075,6 +1079,42 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
         assert info["terms"]["r_bonus"] == pytest.approx(c["b"] * (m["max_height"] + m["distance"]))
 
 
+def test_reward_overrides_change_one_run_only():
+    c = rewards.constants("jump_forward", 1, "h_max=0.6, d_max=2")
+    assert (c["h_max"], c["d_max"]) == (0.6, 2.0) and rewards.STAGE1["jump_forward"]["h_max"] == 0.3
+    assert {k: v for k, v in c.items() if k not in ("h_max", "d_max")} == \
+        {k: v for k, v in rewards.STAGE1["jump_forward"].items() if k not in ("h_max", "d_max")}
+    assert rewards.constants("jump_forward", 2, "") == rewards.STAGE2["jump_forward"]
+    assert rewards.constants("jump_forward", 2, {"d_until_landing": "false"})["d_until_landing"] is False
+    for bad, message in [("d_until_landing=maybe", "true or false"), ("hmax=1", "unknown constant 'hmax'"), ("h_max", "KEY=VALUE"),
+                         ("h_max=tall", "needs a number"), ("h_max=nan", "finite")]:
+        with pytest.raises(ValueError, match=message):
+            rewards.constants("jump_forward", 2 if bad.startswith("d_until") else 1, bad)
+    with pytest.raises(ValueError, match="no stage-2 reward"):
+        rewards.constants("moonwalk", 2, "")
+
+
+def test_env_pays_the_changed_stage1_reward():
+    # The same jump (the committed stage-1 forward jump, no noise) under the table's constants and
+    # under h_f = 0.6, d_f = 2.0: the motion is the same, and each end reward is Eq. r_end-jf plus
+    # the bonus with its own constants
+    import evaluate
+    _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    paid, motion = {}, {}
+    for reward in ("", "h_max=0.6,d_max=2.0"):
+        env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward=reward)
+        total, info = go1_env.run_episode(env, make(env), seed=0)[:2]
+        c = rewards.constants("jump_forward", 1, reward)
+        h_n, d_n = rewards.normalise(env.m_max_z - env.z0, c["h_max"]), rewards.normalise(env.m_max_forward, c["d_max"])
+        early = info["reason"] != "time limit"
+        expected = rewards.r_end_jf(h_n, env.m_max_abs_pitch, d_n, c) + rewards.r_bonus_jf(h_n, d_n, early, c)
+        assert total == pytest.approx(expected)
+        paid[reward], motion[reward] = total, (env.m_max_z, env.m_max_forward)
+        env.close()
+    assert motion[""] == motion["h_max=0.6,d_max=2.0"]
+    assert paid[""] != pytest.approx(paid["h_max=0.6,d_max=2.0"])
+
+
 @pytest.mark.parametrize("h_until_landing", [True, False])
 def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_until_landing):
     # ppo.py --h-until-landing: r_h pays the trunk height until the first jump lands, nothing after.
@@ -1193,6 +1233,29 @@ def test_ars_non_finite_update_stops_and_keeps_checkpoint(tmp_path):
     assert len(out.stderr.strip().splitlines()) == 1
     # nothing non-finite was saved: no checkpoint or policy from the failed iteration
     assert not (run / "checkpoint.npz").exists() and not (run / "policy.npz").exists()
+
+
+def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
+    # run_all.sh ends some runs right after the iterate they keep: that is only the same result if
+    # the budget does nothing but stop the run (no schedule, no seed depends on it)
+    import csv
+    keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return", "select_return"]
+    rows = {}
+    for budget in ("1201", "3601"):
+        out = run_script(*_ars_args(tmp_path / f"ars{budget}", "--max-env-steps", budget, "--workers", "1",
+                                    "--select-every", "1", "--select-episodes", "1"))
+        assert out.returncode == 0, out.stderr
+        rows[budget] = [[r[k] for k in keys] for r in _progress(tmp_path / f"ars{budget}")]
+    assert 2 == len(rows["1201"]) < len(rows["3601"]) and rows["3601"][:2] == rows["1201"]
+    init = _stage1_file(tmp_path / "s1.npz")
+    keys = ["update", "phase", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "select_return"]
+    for budget in ("512", "1024"):
+        out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", budget,
+                         "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
+                         "--select-every", "1", "--select-episodes", "1", "--run-dir", str(tmp_path / f"ppo{budget}"))
+        assert out.returncode == 0, out.stderr
+        rows[budget] = [[r[k] for k in keys] for r in csv.DictReader(open(tmp_path / f"ppo{budget}" / "progress.csv"))]
+    assert 2 == len(rows["512"]) < len(rows["1024"]) and rows["1024"][:2] == rows["512"]
 
 
 def test_ppo_sigkill_then_resume(tmp_path):
