@@ -87,8 +87,9 @@ def time_to_90(rows, key="mean_return", window=5):
     return None
 
 
-def pronk_stats(episodes):
-    """Per-episode jump figures, as 'mean ± std' over episodes ('-' where no episode has them)."""
+def pronk_stats(episodes, numbers=False):
+    """Per-episode jump figures, as 'mean ± std' over episodes ('-' where no episode has them);
+    with numbers, the means (None where no episode has them)."""
     flight, travel, spread = [], [], []
     for e in episodes:
         d, apex = e.get("jump_distances") or [], e.get("apex_heights") or []
@@ -97,8 +98,65 @@ def pronk_stats(episodes):
             travel.append(e["distance"] / len(d))
         if len(apex) >= 4:
             spread.append(float(np.std(apex[2:])))
+    if numbers:
+        mean = lambda v: float(np.mean(v)) if v else None  # noqa: E731
+        return {"flight_distance": mean(flight), "travel": mean(travel), "apex_spread": mean(spread)}
     stat = lambda v: fmt({"mean": float(np.mean(v)), "std": float(np.std(v))}) if v else "-"  # noqa: E731
     return {"flight_distance": stat(flight), "travel": stat(travel), "apex_spread": stat(spread)}
+
+
+def _mean(data, name, stage, key):
+    rep = (data.get(name) or {}).get(stage)
+    return rep["summary"][key]["mean"] if rep else None
+
+
+def acceptance(data):
+    """The figures the project set out to reach (paper Table I and Appendix B, see the README),
+    each as (what, target, measured, met); met is None where the files to check it are missing."""
+    rows = []
+
+    def check(what, target, value, ok, shown):
+        rows.append((what, target, "-" if value is None else shown(value), None if value is None else ok(value)))
+
+    metres = lambda v: f"{v:.3f} m"  # noqa: E731
+    percent = lambda v: f"{v:+.1%}"  # noqa: E731
+    for task, key, word, floors in (("jump_in_place", "max_height", "max height", (1.15, 1.00)),
+                                    ("jump_forward", "distance", "distance", (1.20, 1.00))):
+        s, r = (_mean(data, f"{task}_{robot}", "stage2", key) for robot in ("springs", "rigid"))
+        for robot, value, floor in (("springs", s, floors[0]), ("rigid", r, floors[1])):
+            check(f"{task}, {robot}, stage 2: {word}", f">= {floor:.2f} m", value, lambda v, f=floor: v >= f, metres)
+        gain = 0.10 if task == "jump_in_place" else 0.15
+        check(f"{task}: springs over rigid, stage 2 {word}", f">= +{gain * 100:.0f} %", None if None in (s, r) else s / r - 1,
+              lambda v, g=gain: v >= g, percent)
+    for task in ("jump_in_place", "jump_forward"):
+        key = "max_height" if task == "jump_in_place" else "distance"
+        for robot in ("springs", "rigid"):
+            name = f"{task}_{robot}"
+            one, two = _mean(data, name, "stage1", key), _mean(data, name, "stage2", key)
+            check(f"{name}: stage 2 beats stage 1 ({key.replace('_', ' ')})", "stage 2 > stage 1",
+                  None if None in (one, two) else (one, two), lambda v: v[1] > v[0],
+                  lambda v: f"{v[0]:.3f} -> {v[1]:.3f} m")
+            check(f"{name}, stage 2: success", ">= 90 %", _mean(data, name, "stage2", "success"),
+                  lambda v: v >= 0.9, lambda v: f"{v:.0%}")
+    pronk = (data.get("pronk_springs") or {}).get("stage2")
+    if pronk:
+        p = pronk_stats(pronk["episodes"], numbers=True)
+        check("pronk, springs, stage 2: jumps in 6 s", ">= 5", pronk["summary"]["jumps"]["mean"], lambda v: v >= 5,
+              lambda v: f"{v:.1f}")
+        check("pronk: travel per jump", ">= 0.25 m", p["travel"], lambda v: v >= 0.25, metres)
+        check("pronk: apex spread, jumps 3+", "<= 0.03 m", p["apex_spread"], lambda v: v <= 0.03, metres)
+        check("pronk: success", ">= 90 %", pronk["summary"]["success"]["mean"], lambda v: v >= 0.9, lambda v: f"{v:.0%}")
+    check("backflip, springs, stage 2: flips landed", ">= 80 %", _mean(data, "backflip_springs", "stage2", "success"),
+          lambda v: v >= 0.8, lambda v: f"{v:.0%}")
+    return rows
+
+
+def acceptance_md(data):
+    lines = ["", "Targets (stage 2, the same evaluation episodes; the springs-over-rigid gains compare the "
+             "two stage-2 means):", "", "| | target | measured | |", "|---|---|---|---|"]
+    for what, target, shown, met in acceptance(data):
+        lines.append(f"| {what} | {target} | {shown} | {'-' if met is None else 'met' if met else '**not met**'} |")
+    return lines
 
 
 def results_md(data):
@@ -139,6 +197,7 @@ def results_md(data):
                     lines.append(f"| {name} | {stage[-1]} | {len(rep['episodes'])} | {fmt(s['jumps'], 1)} | "
                                  f"{p['flight_distance']} | {p['travel']} | {p['apex_spread']} | "
                                  f"{fmt(s['rotation'])} | {s['success']['mean']:.0%} |")
+    lines += acceptance_md(data)
     lines += randomised_md(data)
     lines += ["", "Training budget (environment steps, wall time on a 2-core machine, and the rollout workers "
               "where known: an ARS run's learning curve is the same for any number of workers, only its wall "

@@ -771,6 +771,7 @@ def test_run_all_smoke(tmp_path):
     assert (res / "backflip_rigid" / "eval_stage1.json").is_file()
     md = (res / "RESULTS.md").read_text()
     assert "| pronk_springs | 1 |" in md and "apex spread" in md
+    assert "| jump_forward: springs over rigid, stage 2 distance | >= +15 % |" in md
     assert (res / "figures" / "randomisation.png").is_file()
     assert "| jump_forward | ARS-r | 1 |" in md and (res / "jump_in_place_springs_rand" / "stage1.npz").is_file()
     assert "| jump_forward | ARS+DRL-r | 1 |" in md
@@ -781,6 +782,27 @@ def test_run_all_smoke(tmp_path):
     s = rep["summary"]["max_height"]
     assert f"{s['mean']:.3f} ± {s['std']:.3f}" in md
     assert not os.path.exists(os.path.join(HERE, "results", "RESULTS.md.tmp"))
+
+
+def test_results_targets_follow_the_evaluations():
+    import copy
+    import report
+    data = report.collect(os.path.join(HERE, "results"))
+    rows = {what: (shown, met) for what, _, shown, met in report.acceptance(data)}
+    ev = json.load(open(os.path.join(HERE, "results/jump_forward_springs/eval_stage2.json")))["summary"]
+    rigid = json.load(open(os.path.join(HERE, "results/jump_forward_rigid/eval_stage2.json")))["summary"]
+    d_s, d_r = ev["distance"]["mean"], rigid["distance"]["mean"]
+    assert rows["jump_forward, springs, stage 2: distance"] == (f"{d_s:.3f} m", d_s >= 1.20)
+    assert rows["jump_forward: springs over rigid, stage 2 distance"] == (f"{d_s / d_r - 1:+.1%}", d_s / d_r >= 1.15)
+    # a farther springs jump flips both rows; a missing file shows as unchecked, not as met
+    far = copy.deepcopy(data)
+    far["jump_forward_springs"]["stage2"]["summary"]["distance"]["mean"] = 1.16 * d_r + 0.2
+    rows = {what: met for what, _, _, met in report.acceptance(far)}
+    assert rows["jump_forward, springs, stage 2: distance"] and rows["jump_forward: springs over rigid, stage 2 distance"]
+    del far["jump_forward_rigid"]
+    rows = {what: (shown, met) for what, _, shown, met in report.acceptance(far)}
+    assert rows["jump_forward, rigid, stage 2: distance"] == ("-", None)
+    assert "| jump_forward, rigid, stage 2: distance | >= 1.00 m | - | - |" in "\n".join(report.acceptance_md(far))
 
 
 # --- reliability: kills, determinism, dead workers, bad input ------------------------------------------
