@@ -157,6 +157,15 @@ if want stage2; then
   # capped at d_max = 1.3 m, it stopped at a 0.939 m flight (its trunk 1.35 m ahead at touchdown).
   stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10 \
     --freeze-norm --d-flight
+  # jump forward, springs: 1.284 m, 100 % (target 1.20 m, paper 1.301; update 490, the last;
+  # 31 min). Its reward changes Table V's for this line only (--reward): r_h pays a_h = 0.02 (not
+  # 6.5e-3) per step for heights over h_min = 0.45 m (not 0.29 m, which paid standing), and only
+  # up to the first landing (--h-until-landing); d_max = 2.0 m (not 1.3 m: the trunk travel at the
+  # touchdown that r_d pays was 1.27 m, so the cap bound). The jump got higher (0.75 m against
+  # 0.60 m) and longer. With the table's reward: 1.008 m (update 101 of 1 M steps, the score
+  # falling after it); with only d_max = 2.0, 1.092 m; with --d-flight 0.815 m
+  stage2_as jump_forward_springs jump_forward springs 2000000 $s2 --critic-privileged --select-every 10 \
+    --freeze-norm --h-until-landing --reward d_max=2.0,a_h=0.02,h_min=0.45
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
   # above the imitation target, so the whole 1 M imitation budget runs first)
   stage2_as pronk_springs pronk springs 1000000 $s2 --critic-privileged
@@ -171,9 +180,6 @@ if want stage2; then
     --bc-steps "$(budget 450000 400)" --bc-rounds "$(budget 15 2)" --bc-epochs 20 --bc-noise 0 --bc-select \
     --select-episodes "$(budget 32 1)" --freeze-norm --log-std-init -4.6 --lr 2e-5 \
     --rollout-steps "$(budget 16384 256)" --select-every 1
-  # jump forward, springs: 1.008 m, 100 % (paper 1.301; update 101 of 1 M fine-tuning steps,
-  # 15 min; without --freeze-norm, 2 M steps gave 0.866 m; with --d-flight 0.815 m)
-  stage2_as jump_forward_springs jump_forward springs 1000000 $s2 --critic-privileged --select-every 10 --freeze-norm
   # jump in place, springs: 1.187 m, 100 % (paper 1.206; 14 min; fine-tuning straight after the
   # cloning: with the imitation stage first, 0.6 M steps, it stalled near 0.92 m)
   stage2_as jump_in_place_springs jump_in_place springs 1000000 $s2 --imitation-steps 0
