@@ -126,7 +126,7 @@ def acceptance(data):
         for robot, value, floor in (("springs", s, floors[0]), ("rigid", r, floors[1])):
             check(f"{task}, {robot}, stage 2: {word}", f">= {floor:.2f} m", value, lambda v, f=floor: v >= f, metres)
         gain = 0.10 if task == "jump_in_place" else 0.15
-        check(f"{task}: springs over rigid, stage 2 {word}", f">= +{gain * 100:.0f} %", None if None in (s, r) else s / r - 1,
+        check(f"{task}: springs over rigid, stage 2 {word}", f">= +{gain * 100:.0f} %", None if None in (s, r) or r <= 0 else s / r - 1,
               lambda v, g=gain: v >= g, percent)
     for task in ("jump_in_place", "jump_forward"):
         key = "max_height" if task == "jump_in_place" else "distance"

@@ -5,6 +5,8 @@
 #   SMOKE=1 bash run_all.sh              # the same chain with tiny budgets (a few minutes)
 #   RESULTS_DIR=results bash run_all.sh  # write the final policies over the committed results/
 #   STAGES="stage1" bash run_all.sh      # only some sections: stage1 stage2 rand eval report
+#   STAGES="stage1 stage2 rand eval report" bash run_all.sh   # also the randomised retraining
+#                                        # (paper Sec. IV-E, about 50 min more; not by default)
 #
 # Training runs go to $RUN (runs/<date>/ by default); the final policy files and evaluation
 # reports are copied to $RESULTS_DIR ($RUN/results by default, never the committed results/
@@ -16,7 +18,7 @@ cd "$(dirname "$0")"
 SMOKE=${SMOKE:-0}
 RUN=${RUN:-runs/$(date +%Y%m%d_%H%M%S)}
 RESULTS_DIR=${RESULTS_DIR:-$RUN/results}
-STAGES=${STAGES:-"stage1 stage2 rand eval report"}
+STAGES=${STAGES:-"stage1 stage2 eval report"}
 EVAL_EPISODES=20
 EVAL_SEED=1000  # evaluation seeds 1000..1019: never used in training
 RAND_EPISODES=50
@@ -36,66 +38,97 @@ run() {
 want() { [[ " $STAGES " == *" $1 "* ]]; }
 overwrite() { if [ "$SMOKE" = "1" ]; then echo "--overwrite"; fi; }
 
+# --- running several at once ---------------------------------------------------------------------
+# Training runs, evaluations and renders go to the background, at most $SLOTS at a time (one per
+# core), each with its own log; a section waits for its runs before the next one starts.
+SLOTS=${SLOTS:-2}
+failed_runs=0
+free_slot() {  # wait until fewer than $SLOTS background runs are going
+  while [ "$(jobs -rp | wc -l)" -ge "$SLOTS" ]; do wait -n || failed_runs=1; done
+}
+wait_runs() {  # wait for the background runs; fail if any of them failed
+  local pid
+  for pid in $(jobs -p); do wait "$pid" || failed_runs=1; done
+  [ "$failed_runs" = 0 ] || { echo "a run failed (its log is named above)"; exit 1; }
+}
+trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
+
 # --- stage 1: ARS from the sparse reward (ars.py) -----------------------------------------------
-# 16 directions, top 8: the reference's quick probe, more sample-efficient here than 40 / 30.
+# 16 directions, top 8: the reference's quick probe, more sample-efficient here than 40 / 30. One
+# worker per run and two runs at a time: an ARS run is the same for any number of workers (only
+# its wall time changes), and two one-worker runs keep both cores busier than one run on two
+# workers (which waits for the slower worker every iteration).
 stage1_as() {  # stage1_as NAME TASK ROBOT STEPS [extra flags]: results in $RESULTS_DIR/NAME
   local name=$1 task=$2 robot=$3 steps=$4; shift 4
-  local dir="$RUN/$name/stage1"
+  local dir="$RUN/$name/stage1" log="$RUN/$name/stage1.log"
   if [ -f "$RESULTS_DIR/$name/stage1.npz" ] && [ "$SMOKE" != "1" ]; then
     echo "= $RESULTS_DIR/$name/stage1.npz exists, skipping"; return; fi
+  free_slot
   local resume=""; if [ -f "$dir/checkpoint.npz" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
-  run python ars.py --task "$task" --robot "$robot" --seed 1 --workers 2 --max-env-steps "$(budget "$steps")" \
-    --run-dir "$dir" $resume $(overwrite) "$@"
-  mkdir -p "$RESULTS_DIR/$name"
-  cp "$dir/policy.npz" "$RESULTS_DIR/$name/stage1.npz"
-  cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage1_progress.csv"
-  cp "$dir/config.json" "$RESULTS_DIR/$name/stage1_config.json"
+  mkdir -p "$RUN/$name"
+  local cmd=(python ars.py --task "$task" --robot "$robot" --seed 1 --workers 1 --max-env-steps "$(budget "$steps")"
+             --run-dir "$dir" $resume $(overwrite) "$@")
+  echo "+ ${cmd[*]} > $log &"
+  (
+    t0=$SECONDS
+    "${cmd[@]}" > "$log" 2>&1 || { echo "! $name: stage 1 failed, see $log"; tail -n 3 "$log"; exit 1; }
+    mkdir -p "$RESULTS_DIR/$name"
+    cp "$dir/policy.npz" "$RESULTS_DIR/$name/stage1.npz"
+    cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage1_progress.csv"
+    cp "$dir/config.json" "$RESULTS_DIR/$name/stage1_config.json"
+    echo "  $name stage 1 took $((SECONDS - t0)) s: $(grep '^it' "$log" | tail -n 1)"
+  ) &
 }
 stage1() { stage1_as "${1}_${2}" "$@"; }  # stage1 TASK ROBOT STEPS [extra flags]
 
 if want stage1; then
+  # The longest runs first; the times are on one worker, beside a second run.
+  # jump forward, rigid: 0.781 m, 95 %, ~29 min (16.7 min on 2 workers)
+  stage1 jump_forward rigid 3000000 --n-directions 16 --n-top 8
   # jump in place, springs: 0.953 m, 100 % (target 0.90 m; seed 1 plateaued at 0.873 m, seed 2 at
-  # 0.39 m after 0.85 M steps), ~19 min
+  # 0.39 m after 0.85 M steps), ~27 min (15.8 min on 2 workers)
   stage1 jump_in_place springs 3000000 --n-directions 16 --n-top 8 --seed 3 --select-episodes 16
-  # jump in place, rigid: 0.723 m, 95 %, ~5 min. The file keeps the best-scored iterate, here
-  # iteration 110 of a 3 M-step run (0.84 M steps): the budget ends the run right after it, which
-  # gives the same file (a budget only stops a run) in a quarter of the time. Likewise below.
+  # pronk and back-flip, springs: the same search with the Appendix-B rewards (their open
+  # constants are marked "chosen here" in rewards.py).
+  # pronk: 10.9 jumps in 6 s, 0.55 m per jump, apex heights of jumps 3+ within ~0.02 m, 95 %;
+  # back-flip, its tuck ended at 1.2 rad of rotation (go1_env.py; with the authors' 5 pi / 8,
+  # 45 %, the others over-rotating onto a knee) and its end bonus paid only for a landed flip
+  # (rewards.py; with the authors' bonus for any episode without early end, 85 %): 95 % land a
+  # full turn. A policy file keeps the run's best-scored iterate, here iterations 120 and 320 of
+  # 2 M-step runs: the budgets end the runs right after them, which gives the same files (a
+  # budget only stops a run) in less time: 23 and 15 min. Likewise below.
+  stage1 pronk springs 1870000 --n-directions 16 --n-top 8 --select-episodes 16
+  stage1 backflip springs 1380000 --n-directions 16 --n-top 8 --select-episodes 16
+  # jump in place, rigid: 0.723 m, 95 %, ~10 min (iteration 110 of a 3 M-step run)
   stage1 jump_in_place rigid 840000 --n-directions 16 --n-top 8
-  # jump forward, springs: 0.856 m, 100 % (target 0.80 m), 7 min on 1 worker beside another run.
+  # the back-flip without springs, same search (the paper found it hardly possible): 10 % (70 %
+  # with the authors' bonus, 30 % with 5 pi / 8 as well), 8 min (iteration 160 of a 2 M-step run)
+  stage1 backflip rigid 813000 --n-directions 16 --n-top 8 --select-episodes 16
+  # jump forward, springs: 0.856 m, 100 % (target 0.80 m), 7 min.
   # Seeds differ a lot here: with 3 M steps seed 1 found 0.19 m, seed 2 0.70 m, seed 3 0.64 m;
   # seed 4 was far behind after 0.8 M steps. Seed 5's best-scored iterate up to 0.85 M steps was
   # iteration 80; the budget was cut to 0.67 M steps to end the run there after that iterate had
   # been evaluated (the 3 M-step run was not finished).
   stage1 jump_forward springs 670000 --n-directions 16 --n-top 8 --seed 5 --select-episodes 16
-  # jump forward, rigid: 0.781 m, 95 %, ~17 min
-  stage1 jump_forward rigid 3000000 --n-directions 16 --n-top 8
-  # pronk and back-flip, springs: the same search with the Appendix-B rewards (their open
-  # constants are marked "chosen here" in rewards.py), 2 M steps, ~14 min each on 2 workers.
-  # pronk: 10.9 jumps in 6 s, 0.55 m per jump, apex heights of jumps 3+ within ~0.02 m, 95 %;
-  # back-flip, its tuck ended at 1.2 rad of rotation (go1_env.py; with the authors' 5 pi / 8,
-  # 45 %, the others over-rotating onto a knee) and its end bonus paid only for a landed flip
-  # (rewards.py; with the authors' bonus for any episode without early end, 85 %): 95 % land a
-  # full turn, 22 min on 1 worker
-  # (budgets end the runs after their best-scored iterates of 2 M-step runs: 120 and 320)
-  stage1 pronk springs 1870000 --n-directions 16 --n-top 8 --select-episodes 16
-  stage1 backflip springs 1380000 --n-directions 16 --n-top 8 --select-episodes 16
-  # the back-flip without springs, same budget (the paper found it hardly possible): 10 % (70 %
-  # with the authors' bonus, 30 % with 5 pi / 8 as well), 8 min on 1 worker (iteration 160 of a
-  # 2 M-step run, the budget ends the run there)
-  stage1 backflip rigid 813000 --n-directions 16 --n-top 8 --select-episodes 16
-fi
 
-# --- stage 1, policy class: linear vs MLP on jump in place, springs (paper Fig. 6) ----------------
-if want stage1; then
+  # policy class, paper Fig. 6: linear vs MLP on jump in place, springs. The same search (seed and
+  # selection of the linear run) over a 64-tanh hidden layer, 0.6 M steps, ~7 min
   mlp_dir="$RUN/jump_in_place_springs/stage1_mlp"
   if [ ! -f "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv" ] || [ "$SMOKE" = "1" ]; then
-    # the same search (seed and selection of the linear run) over a 64-tanh hidden layer: ~4 min
-    # for 0.6 M steps
-    run python ars.py --task jump_in_place --robot springs --policy mlp --seed 3 --workers 2 \
-      --max-env-steps "$(budget 600000)" --n-directions 16 --n-top 8 --select-episodes 16 \
-      --run-dir "$mlp_dir" $(overwrite)
-    cp "$mlp_dir/progress.csv" "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv"
+    free_slot
+    cmd=(python ars.py --task jump_in_place --robot springs --policy mlp --seed 3 --workers 1
+         --max-env-steps "$(budget 600000)" --n-directions 16 --n-top 8 --select-episodes 16
+         --run-dir "$mlp_dir" $(overwrite))
+    mkdir -p "$RUN/jump_in_place_springs"
+    echo "+ ${cmd[*]} > $mlp_dir.log &"
+    (
+      "${cmd[@]}" > "$mlp_dir.log" 2>&1 || { echo "! the MLP run failed, see $mlp_dir.log"; exit 1; }
+      mkdir -p "$RESULTS_DIR/jump_in_place_springs"
+      cp "$mlp_dir/progress.csv" "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv"
+      echo "  the MLP run: $(grep '^it' "$mlp_dir.log" | tail -n 1)"
+    ) &
   fi
+  wait_runs
 fi
 
 # --- stage 2: PPO warm-started from the stage-1 file (ppo.py) --------------------------------------
@@ -104,11 +137,6 @@ fi
 # cores. stage2_as NAME TASK ROBOT FINETUNE_STEPS [flags]: from $RESULTS_DIR/NAME/stage1.npz,
 # in the background as soon as fewer than $SLOTS runs are going (the lines below are ordered
 # longest first), its output in $RUN/NAME/stage2.log; wait_runs waits for all of them.
-SLOTS=${SLOTS:-2}
-failed_runs=0
-free_slot() {  # wait until fewer than $SLOTS background runs are going
-  while [ "$(jobs -rp | wc -l)" -ge "$SLOTS" ]; do wait -n || failed_runs=1; done
-}
 stage2_as() {
   local name=$1 task=$2 robot=$3 fine=$4; shift 4
   local dir="$RUN/$name/stage2" log="$RUN/$name/stage2.log"
@@ -131,12 +159,6 @@ stage2_as() {
     echo "  $name stage 2 took $((SECONDS - t0)) s: $(grep '^upd' "$log" | tail -n 1)"
   ) &
 }
-wait_runs() {  # wait for the background runs; fail if any of them failed
-  local pid
-  for pid in $(jobs -p); do wait "$pid" || failed_runs=1; done
-  [ "$failed_runs" = 0 ] || { echo "a stage-2 run failed"; exit 1; }
-}
-trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
 
 s2="--bc-steps $(budget 100000 400) --bc-noise 0.05 --log-std-init -2.5"
 if want stage2; then
@@ -158,7 +180,7 @@ if want stage2; then
   stage2_as jump_forward_rigid jump_forward rigid 2000000 $s2 --critic-privileged --select-every 10 \
     --freeze-norm --d-flight
   # jump forward, springs: 1.284 m, 100 % (target 1.20 m, paper 1.301; update 490, the last;
-  # 31 min). Its reward changes Table V's for this line only (--reward): r_h pays a_h = 0.02 (not
+  # 30 min). Its reward changes Table V's for this line only (--reward): r_h pays a_h = 0.02 (not
   # 6.5e-3) per step for heights over h_min = 0.45 m (not 0.29 m, which paid standing), and only
   # up to the first landing (--h-until-landing); d_max = 2.0 m (not 1.3 m: the trunk travel at the
   # touchdown that r_d pays was 1.27 m, so the cap bound). The jump got higher (0.75 m against
@@ -189,14 +211,14 @@ fi
 # --- domain randomisation (paper Sec. IV-E, Table II): ARS-r, stage 1 retrained on random robots --------
 if want rand; then
   # jump in place, springs: nominal robot 0.837 m, 100 %; 50 randomised robots 78 % (ARS 26 %);
-  # iteration 280 of a 3 M-step run (41 min on 1 worker), the budget ends the run there: 28 min
-  # on 1 worker, ~17 min on 2
+  # iteration 280 of a 3 M-step run (41 min), the budget ends the run there: 28 min
   stage1_as jump_in_place_springs_rand jump_in_place springs 2110000 --n-directions 16 --n-top 8 --randomize
   # jump forward, springs, seed 2 and 16 selection episodes: nominal robot 0.817 m, 100 %;
-  # randomised robots 90 % (ARS 48 %); iteration 140 of a 2 M-step run (30 min on 1 worker), the
-  # budget ends the run there: 16 min on 1 worker, ~9 min on 2
+  # randomised robots 90 % (ARS 48 %); iteration 140 of a 2 M-step run (30 min), the budget ends
+  # the run there: 16 min
   stage1_as jump_forward_springs_rand jump_forward springs 1060000 --n-directions 16 --n-top 8 --seed 2 \
     --select-episodes 16 --randomize
+  wait_runs
   # ARS+DRL-r: stage 2 from them, on randomised robots too. On 50 randomised robots: jump in place
   # 92 % (ARS+DRL 56 %), jump forward 98 % (ARS+DRL 94 %; nominal robot 0.888 m, the best-scored
   # network, update 111 of a 1 M-step run, which the budget ends there: 10 min; jump in place ~20 min)
@@ -207,22 +229,32 @@ if want rand; then
 fi
 
 # --- evaluation: 20 noisy episodes on unseen seeds (evaluate.py) ----------------------------------
+in_slot() {  # in_slot LOG CMD...: run CMD in the background once a slot is free; print its output
+  local log=$1; shift
+  free_slot
+  echo "+ $* > $log &"
+  ( "$@" > "$log" 2>&1 || { echo "! failed: $*"; tail -n 3 "$log"; exit 1; }; cat "$log" ) &
+}
 if want eval; then
+  mkdir -p "$RUN/eval"
   for f in "$RESULTS_DIR"/*/stage1.npz "$RESULTS_DIR"/*/stage2.pt; do
     [ -f "$f" ] || continue
-    name=$(basename "$f"); name=${name%.*}
-    run python evaluate.py "$f" --episodes "$EVAL_EPISODES" --seed "$EVAL_SEED" --json "$(dirname "$f")/eval_${name}.json"
+    name=$(basename "$f"); name=${name%.*}; motion=$(basename "$(dirname "$f")")
+    in_slot "$RUN/eval/${motion}_$name.log" python evaluate.py "$f" --episodes "$EVAL_EPISODES" \
+      --seed "$EVAL_SEED" --json "$(dirname "$f")/eval_${name}.json"
   done
   # paper Fig. 7: the springs jumps, nominal and randomised training, on 50 randomised robots
   for f in "$RESULTS_DIR"/jump_*_springs*/stage1.npz "$RESULTS_DIR"/jump_*_springs*/stage2.pt; do
     [ -f "$f" ] || continue
-    name=$(basename "$f"); name=${name%.*}
-    run python evaluate.py "$f" --randomize --episodes "$RAND_EPISODES" --seed "$RAND_SEED" \
-      --json "$(dirname "$f")/eval_${name}_rand.json"
+    name=$(basename "$f"); name=${name%.*}; motion=$(basename "$(dirname "$f")")
+    in_slot "$RUN/eval/${motion}_${name}_rand.log" python evaluate.py "$f" --randomize \
+      --episodes "$RAND_EPISODES" --seed "$RAND_SEED" --json "$(dirname "$f")/eval_${name}_rand.json"
   done
+  wait_runs
 fi
 # --- report: RESULTS.md, figures, a GIF and a snapshot strip per motion (report.py, evaluate.py) -----
 if want report; then
+  mkdir -p "$RUN/eval" "$RESULTS_DIR/figures"
   for d in "$RESULTS_DIR"/*/; do
     name=$(basename "$d")
     [ "$name" = "figures" ] && continue
@@ -237,11 +269,11 @@ for name in ("stage2", "stage1"):
             best, rate = os.path.join(sys.argv[1], name + (".pt" if name == "stage2" else ".npz")), r
 print(best)' "$d")
     if [ -n "$f" ]; then
-      mkdir -p "$RESULTS_DIR/figures"
-      run python evaluate.py "$f" --seed "$EVAL_SEED" --gif "$RESULTS_DIR/figures/${name}.gif" \
-        --strip "$RESULTS_DIR/figures/${name}_strip.png"
+      in_slot "$RUN/eval/${name}_gif.log" python evaluate.py "$f" --seed "$EVAL_SEED" \
+        --gif "$RESULTS_DIR/figures/${name}.gif" --strip "$RESULTS_DIR/figures/${name}_strip.png"
     fi
   done
+  wait_runs
   run python report.py "$RESULTS_DIR"
 fi
 echo "done: $RESULTS_DIR"

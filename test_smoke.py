@@ -754,7 +754,7 @@ def test_env_survives_any_finite_actions(actions, landing):
 
 # --- the whole chain with tiny budgets -----------------------------------------------------------------
 def test_run_all_smoke(tmp_path):
-    env = dict(os.environ, SMOKE="1", RUN=str(tmp_path / "run"))
+    env = dict(os.environ, SMOKE="1", RUN=str(tmp_path / "run"), STAGES="stage1 stage2 rand eval report")
     out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     res = tmp_path / "run" / "results"
