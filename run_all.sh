@@ -185,7 +185,8 @@ if want stage2; then
   # up to the first landing (--h-until-landing); d_max = 2.0 m (not 1.3 m: the trunk travel at the
   # touchdown that r_d pays was 1.27 m, so the cap bound). The jump got higher (0.75 m against
   # 0.60 m) and longer. With the table's reward: 1.008 m (update 101 of 1 M steps, the score
-  # falling after it); with only d_max = 2.0, 1.092 m; with --d-flight 0.815 m
+  # falling after it); with only d_max = 2.0, 1.092 m; with --d-flight 0.815 m. The rigid robot
+  # with this line's flags: 1.027 m (its own line above: 1.098 m)
   stage2_as jump_forward_springs jump_forward springs 2000000 $s2 --critic-privileged --select-every 10 \
     --freeze-norm --h-until-landing --reward d_max=2.0,a_h=0.02,h_min=0.45
   # pronk: 16.1 jumps in 6 s, 0.79 m per jump, apex spread 0.012 m, 100 % (29 min; its clone stays
