@@ -230,8 +230,8 @@ class WorkerPool:
         self.procs, self.conns = [], []
         for i in range(n):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=worker_main, args=(i, child, task, springs, obs_noise, randomize, rand_level, reward),
-                            daemon=True)
+            p = ctx.Process(target=worker_main, daemon=True,
+                            args=(i, child, task, springs, obs_noise, randomize, rand_level, reward))
             p.start()
             child.close()
             self.procs.append(p)

@@ -126,7 +126,8 @@ def acceptance(data):
         for robot, value, floor in (("springs", s, floors[0]), ("rigid", r, floors[1])):
             check(f"{task}, {robot}, stage 2: {word}", f">= {floor:.2f} m", value, lambda v, f=floor: v >= f, metres)
         gain = 0.10 if task == "jump_in_place" else 0.15
-        check(f"{task}: springs over rigid, stage 2 {word}", f">= +{gain * 100:.0f} %", None if None in (s, r) or r <= 0 else s / r - 1,
+        ratio = None if None in (s, r) or r <= 0 else s / r - 1
+        check(f"{task}: springs over rigid, stage 2 {word}", f">= +{gain * 100:.0f} %", ratio,
               lambda v, g=gain: v >= g, percent)
     for task in ("jump_in_place", "jump_forward"):
         key = "max_height" if task == "jump_in_place" else "distance"
@@ -145,7 +146,8 @@ def acceptance(data):
               lambda v: f"{v:.1f}")
         check("pronk: travel per jump", ">= 0.25 m", p["travel"], lambda v: v >= 0.25, metres)
         check("pronk: apex spread, jumps 3+", "<= 0.03 m", p["apex_spread"], lambda v: v <= 0.03, metres)
-        check("pronk: success", ">= 90 %", pronk["summary"]["success"]["mean"], lambda v: v >= 0.9, lambda v: f"{v:.0%}")
+        check("pronk: success", ">= 90 %", pronk["summary"]["success"]["mean"], lambda v: v >= 0.9,
+              lambda v: f"{v:.0%}")
     check("backflip, springs, stage 2: flips landed", ">= 80 %", _mean(data, "backflip_springs", "stage2", "success"),
           lambda v: v >= 0.8, lambda v: f"{v:.0%}")
     return rows
