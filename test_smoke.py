@@ -798,7 +798,8 @@ def test_results_targets_follow_the_evaluations():
     far = copy.deepcopy(data)
     far["jump_forward_springs"]["stage2"]["summary"]["distance"]["mean"] = 1.16 * d_r + 0.2
     rows = {what: met for what, _, _, met in report.acceptance(far)}
-    assert rows["jump_forward, springs, stage 2: distance"] and rows["jump_forward: springs over rigid, stage 2 distance"]
+    assert rows["jump_forward, springs, stage 2: distance"]
+    assert rows["jump_forward: springs over rigid, stage 2 distance"]
     del far["jump_forward_rigid"]
     rows = {what: (shown, met) for what, _, shown, met in report.acceptance(far)}
     assert rows["jump_forward, rigid, stage 2: distance"] == ("-", None)
@@ -1108,8 +1109,8 @@ def test_reward_overrides_change_one_run_only():
         {k: v for k, v in rewards.STAGE1["jump_forward"].items() if k not in ("h_max", "d_max")}
     assert rewards.constants("jump_forward", 2, "") == rewards.STAGE2["jump_forward"]
     assert rewards.constants("jump_forward", 2, {"d_until_landing": "false"})["d_until_landing"] is False
-    for bad, message in [("d_until_landing=maybe", "true or false"), ("hmax=1", "unknown constant 'hmax'"), ("h_max", "KEY=VALUE"),
-                         ("h_max=tall", "needs a number"), ("h_max=nan", "finite")]:
+    for bad, message in [("d_until_landing=maybe", "true or false"), ("hmax=1", "unknown constant 'hmax'"),
+                         ("h_max", "KEY=VALUE"), ("h_max=tall", "needs a number"), ("h_max=nan", "finite")]:
         with pytest.raises(ValueError, match=message):
             rewards.constants("jump_forward", 2 if bad.startswith("d_until") else 1, bad)
     with pytest.raises(ValueError, match="no stage-2 reward"):
