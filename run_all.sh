@@ -53,6 +53,25 @@ wait_runs() {  # wait for the background runs; fail if any of them failed
 }
 trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
 
+# start_run NAME N EXT PREFIX CMD...: run CMD, a stage-N training run into $RUN/NAME/stageN, in the
+# background with its log beside it; when it ends, copy its policy.EXT, progress.csv and config.json
+# to $RESULTS_DIR/NAME and print the log's last PREFIX line
+start_run() {
+  local name=$1 n=$2 ext=$3 prefix=$4; shift 4
+  local dir="$RUN/$name/stage$n" log="$RUN/$name/stage$n.log"
+  mkdir -p "$RUN/$name"
+  echo "+ $* > $log &"
+  (
+    t0=$SECONDS
+    "$@" > "$log" 2>&1 || { echo "! $name: stage $n failed, see $log"; tail -n 3 "$log"; exit 1; }
+    mkdir -p "$RESULTS_DIR/$name"
+    cp "$dir/policy.$ext" "$RESULTS_DIR/$name/stage$n.$ext"
+    cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage${n}_progress.csv"
+    cp "$dir/config.json" "$RESULTS_DIR/$name/stage${n}_config.json"
+    echo "  $name stage $n took $((SECONDS - t0)) s: $(grep "^$prefix" "$log" | tail -n 1)"
+  ) &
+}
+
 # --- stage 1: ARS from the sparse reward (ars.py) -----------------------------------------------
 # 16 directions, top 8: the reference's quick probe, more sample-efficient here than 40 / 30. One
 # worker per run and two runs at a time: an ARS run is the same for any number of workers (only
@@ -60,24 +79,13 @@ trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes it
 # workers (which waits for the slower worker every iteration).
 stage1_as() {  # stage1_as NAME TASK ROBOT STEPS [extra flags]: results in $RESULTS_DIR/NAME
   local name=$1 task=$2 robot=$3 steps=$4; shift 4
-  local dir="$RUN/$name/stage1" log="$RUN/$name/stage1.log"
+  local dir="$RUN/$name/stage1"
   if [ -f "$RESULTS_DIR/$name/stage1.npz" ] && [ "$SMOKE" != "1" ]; then
     echo "= $RESULTS_DIR/$name/stage1.npz exists, skipping"; return; fi
   free_slot
   local resume=""; if [ -f "$dir/checkpoint.npz" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
-  mkdir -p "$RUN/$name"
-  local cmd=(python ars.py --task "$task" --robot "$robot" --seed 1 --workers 1 --max-env-steps "$(budget "$steps")"
-             --run-dir "$dir" $resume $(overwrite) "$@")
-  echo "+ ${cmd[*]} > $log &"
-  (
-    t0=$SECONDS
-    "${cmd[@]}" > "$log" 2>&1 || { echo "! $name: stage 1 failed, see $log"; tail -n 3 "$log"; exit 1; }
-    mkdir -p "$RESULTS_DIR/$name"
-    cp "$dir/policy.npz" "$RESULTS_DIR/$name/stage1.npz"
-    cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage1_progress.csv"
-    cp "$dir/config.json" "$RESULTS_DIR/$name/stage1_config.json"
-    echo "  $name stage 1 took $((SECONDS - t0)) s: $(grep '^it' "$log" | tail -n 1)"
-  ) &
+  start_run "$name" 1 npz it python ars.py --task "$task" --robot "$robot" --seed 1 --workers 1 \
+    --max-env-steps "$(budget "$steps")" --run-dir "$dir" $resume $(overwrite) "$@"
 }
 stage1() { stage1_as "${1}_${2}" "$@"; }  # stage1 TASK ROBOT STEPS [extra flags]
 
@@ -139,25 +147,14 @@ fi
 # longest first), its output in $RUN/NAME/stage2.log; wait_runs waits for all of them.
 stage2_as() {
   local name=$1 task=$2 robot=$3 fine=$4; shift 4
-  local dir="$RUN/$name/stage2" log="$RUN/$name/stage2.log"
+  local dir="$RUN/$name/stage2"
   if [ -f "$RESULTS_DIR/$name/stage2.pt" ] && [ "$SMOKE" != "1" ]; then
     echo "= $RESULTS_DIR/$name/stage2.pt exists, skipping"; return; fi
   free_slot
   local resume=""; if [ -f "$dir/checkpoint.pt" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
-  mkdir -p "$RUN/$name"
-  local cmd=(python ppo.py --task "$task" --robot "$robot" --init "$RESULTS_DIR/$name/stage1.npz" --seed 1
-             --workers 1 --imitation-steps "$(budget 1000000 4096)" --finetune-steps "$(budget "$fine" 4096)"
-             --run-dir "$dir" $resume $(overwrite) "$@")
-  echo "+ ${cmd[*]} > $log &"
-  (
-    t0=$SECONDS
-    "${cmd[@]}" > "$log" 2>&1 || { echo "! $name: stage 2 failed, see $log"; tail -n 3 "$log"; exit 1; }
-    mkdir -p "$RESULTS_DIR/$name"
-    cp "$dir/policy.pt" "$RESULTS_DIR/$name/stage2.pt"
-    cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage2_progress.csv"
-    cp "$dir/config.json" "$RESULTS_DIR/$name/stage2_config.json"
-    echo "  $name stage 2 took $((SECONDS - t0)) s: $(grep '^upd' "$log" | tail -n 1)"
-  ) &
+  start_run "$name" 2 pt upd python ppo.py --task "$task" --robot "$robot" --init "$RESULTS_DIR/$name/stage1.npz" \
+    --seed 1 --workers 1 --imitation-steps "$(budget 1000000 4096)" --finetune-steps "$(budget "$fine" 4096)" \
+    --run-dir "$dir" $resume $(overwrite) "$@"
 }
 
 s2="--bc-steps $(budget 100000 400) --bc-noise 0.05 --log-std-init -2.5"
