@@ -37,6 +37,11 @@ run() {
 }
 want() { [[ " $STAGES " == *" $1 "* ]]; }
 overwrite() { if [ "$SMOKE" = "1" ]; then echo "--overwrite"; fi; }
+section_t0=$SECONDS
+section_took() {  # section_took NAME: print the wall time of the section that just ended
+  echo "== $1 took $((SECONDS - section_t0)) s (the chain so far: $SECONDS s)"
+  section_t0=$SECONDS
+}
 
 # --- running several at once ---------------------------------------------------------------------
 # Training runs, evaluations and renders go to the background, at most $SLOTS at a time (one per
@@ -78,6 +83,7 @@ start_run() {
 # its wall time changes), and two one-worker runs keep both cores busier than one run on two
 # workers (which waits for the slower worker every iteration).
 stage1_as() {  # stage1_as NAME TASK ROBOT STEPS [extra flags]: results in $RESULTS_DIR/NAME
+  # The extra flags come last, so a line's own --seed replaces the default 1 (the last one counts).
   local name=$1 task=$2 robot=$3 steps=$4; shift 4
   local dir="$RUN/$name/stage1"
   if [ -f "$RESULTS_DIR/$name/stage1.npz" ] && [ "$SMOKE" != "1" ]; then
@@ -137,6 +143,7 @@ if want stage1; then
     ) &
   fi
   wait_runs
+  section_took stage1
 fi
 
 # --- stage 2: PPO warm-started from the stage-1 file (ppo.py) --------------------------------------
@@ -204,6 +211,7 @@ if want stage2; then
   # cloning: with the imitation stage first, 0.6 M steps, it stalled near 0.92 m)
   stage2_as jump_in_place_springs jump_in_place springs 1000000 $s2 --imitation-steps 0
   wait_runs
+  section_took stage2
 fi
 
 # --- domain randomisation (paper Sec. IV-E, Table II): ARS-r, stage 1 retrained on random robots --------
@@ -218,12 +226,13 @@ if want rand; then
     --select-episodes 16 --randomize
   wait_runs
   # ARS+DRL-r: stage 2 from them, on randomised robots too. On 50 randomised robots: jump in place
-  # 92 % (ARS+DRL 56 %), jump forward 98 % (ARS+DRL 94 %; nominal robot 0.888 m, the best-scored
+  # 92 % (ARS+DRL 56 %), jump forward 98 % (ARS+DRL 64 %; nominal robot 0.888 m, the best-scored
   # network, update 111 of a 1 M-step run, which the budget ends there: 10 min; jump in place ~20 min)
   stage2_as jump_in_place_springs_rand jump_in_place springs 1000000 $s2 --randomize
   stage2_as jump_forward_springs_rand jump_forward springs 450560 $s2 --randomize --critic-privileged \
     --select-every 10
   wait_runs
+  section_took rand
 fi
 
 # --- evaluation: 20 noisy episodes on unseen seeds (evaluate.py) ----------------------------------
@@ -249,6 +258,7 @@ if want eval; then
       --episodes "$RAND_EPISODES" --seed "$RAND_SEED" --json "$(dirname "$f")/eval_${name}_rand.json"
   done
   wait_runs
+  section_took eval
 fi
 # --- report: RESULTS.md, figures, a GIF and a snapshot strip per motion (report.py, evaluate.py) -----
 if want report; then
@@ -273,5 +283,6 @@ print(best)' "$d")
   done
   wait_runs
   run python report.py "$RESULTS_DIR"
+  section_took report
 fi
 echo "done: $RESULTS_DIR"

@@ -5,6 +5,7 @@
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import xml.etree.ElementTree as ET
@@ -757,6 +758,8 @@ def test_run_all_smoke(tmp_path):
     env = dict(os.environ, SMOKE="1", RUN=str(tmp_path / "run"), STAGES="stage1 stage2 rand eval report")
     out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    for section in ("stage1", "stage2", "rand", "eval", "report"):  # each section prints its wall time
+        assert re.search(rf"^== {section} took \d+ s \(the chain so far: \d+ s\)$", out.stdout, re.M), section
     res = tmp_path / "run" / "results"
     for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
                  "pronk_springs", "backflip_springs"):
