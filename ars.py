@@ -21,24 +21,21 @@ theta (W, b) or (W1, b1, W2, b2) for --policy mlp, mu / sigma obs_mean / obs_std
 A run folder runs/<task>_<robot>_stage1_<policy>_seed<seed>/ holds config.json, progress.csv,
 checkpoint.npz (for --resume) and policy.npz (W, b, normaliser, config: what evaluate.py and
 ppo.py load): the best of the iterates scored every select_every iterations on select_episodes
-fixed-seed episodes. Each episode is seeded from (seed, iteration, direction, sign), so a run is
-deterministic for a given seed whatever the number of workers. On two cores a jump task takes
+fixed-seed episodes. Each episode is seeded from a hash of (seed, iteration, job), so a run is
+deterministic for a given seed whatever the number of workers, and --resume continues it exactly
+(a folder killed before its first checkpoint starts again from the beginning). On two cores a jump task takes
 about 15-25 minutes for 2-3 M environment steps.
 """
-import argparse
-import csv
-import json
+import functools
 import math
-import multiprocessing as mp
 import os
 import sys
 import time
-import traceback
-from dataclasses import asdict, dataclass, fields
-from multiprocessing.connection import wait
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
+import common
 import go1_env
 import rewards
 from go1_env import OBS_DIM, ACT_DIM, Go1Env, Stage1Controller, check_task
@@ -65,9 +62,13 @@ class Config:
     randomize: bool = False  # domain randomisation (Table II) in every episode, training and scoring
     rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
     reward: str = ""  # changes to rewards.py's STAGE1 constants for this run, e.g. "h_max=0.6,d_max=2.0"
+    k_hip: float = None  # [N m/rad] spring stiffness (springs robot; None = springs.py's)
+    k_thigh: float = None  # [N m/rad]
+    k_calf: float = None  # [N m/rad]
+    spring_damping: float = None  # [N m s/rad] c of every active spring
     out: str = "runs"  # parent folder of the run folder
     run_dir: str = ""  # run folder; empty = <out>/<task>_<robot>_stage1_<policy>_seed<seed>
-    resume: bool = False  # continue from the run folder's checkpoint
+    resume: bool = False  # continue the run folder's run (its settings must be the same)
     overwrite: bool = False  # write into an existing run folder, replacing its files
 
 
@@ -99,6 +100,8 @@ def validate(cfg):
     if not 0.0 <= cfg.rand_level <= 1.0:
         raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
     rewards.constants(cfg.task, 1, cfg.reward)  # an unknown name or a bad value: one line that says so
+    go1_env.check_spring_flags(cfg.robot, asdict(cfg))
+    go1_env.spring_params(asdict(cfg))
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -162,6 +165,11 @@ class Normalizer:
         return np.where(std < 1e-8, 1.0, std)
 
 
+def select_seeds(seed, n):
+    """The fixed episodes every scored iterate is judged on: the same for every candidate."""
+    return [common.train_seed(seed, "ars_select", e) for e in range(n)]
+
+
 # --- the ARS update, Alg. 1 line 7 (V2-t) -------------------------------------------------------
 def ars_update(theta, deltas, r_plus, r_minus, n_top, step_size):
     """theta + alpha / (b sigma_R) sum_{k in top b} (r_k+ - r_k-) delta_k.
@@ -180,12 +188,9 @@ def ars_update(theta, deltas, r_plus, r_minus, n_top, step_size):
 
 
 # --- rollouts in worker processes ------------------------------------------------------------------
-def episode_seed(seed, iteration, job):
-    return int(np.random.SeedSequence([seed, iteration, job]).generate_state(1)[0])
-
-
-def rollout(env, params, seed):
-    """One episode; returns its return, steps, observation statistics and metrics."""
+def rollout(env, job):
+    """One episode of (params, seed); returns its return, steps, observation statistics and metrics."""
+    params, seed = job
     controller = Stage1Controller(params, env.home_action, env.task_name)
     obs, info = env.reset(seed=seed)
     controller.reset()
@@ -203,89 +208,10 @@ def rollout(env, params, seed):
                     "metrics": info["metrics"]}
 
 
-def worker_main(index, conn, task, springs, obs_noise, randomize=False, rand_level=1.0, reward=""):
-    """Owns one env; answers (job_id, params, seed) with (job_id, result) until told to stop."""
-    try:
-        env = Go1Env(task, springs=springs, obs_noise=obs_noise, seed=index, randomize=randomize,
-                     rand_level=rand_level, reward=reward)
-        while True:
-            msg = conn.recv()
-            if msg is None:
-                break
-            job_id, params, seed = msg
-            conn.send(("ok", job_id, rollout(env, params, seed)))
-    except (EOFError, KeyboardInterrupt):
-        pass
-    except Exception as e:  # report, then die: the parent stops the run with this message
-        conn.send(("error", index, f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
-
-
-class WorkerPool:
-    """Worker processes each owning a Go1Env; jobs handed out one at a time to whoever is free.
-
-    A worker that dies or raises stops the run within seconds with its index and error."""
-
-    def __init__(self, n, task, springs, obs_noise, randomize=False, rand_level=1.0, reward=""):
-        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-        self.procs, self.conns = [], []
-        for i in range(n):
-            parent, child = ctx.Pipe()
-            p = ctx.Process(target=worker_main, daemon=True,
-                            args=(i, child, task, springs, obs_noise, randomize, rand_level, reward))
-            p.start()
-            child.close()
-            self.procs.append(p)
-            self.conns.append(parent)
-
-    def _send(self, i, msg):
-        try:
-            self.conns[i].send(msg)
-        except OSError:
-            self.procs[i].join(timeout=1.0)
-            raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
-
-    def run(self, jobs):
-        """jobs: list of (params, seed). Returns the results in job order."""
-        results = [None] * len(jobs)
-        pending = list(enumerate(jobs))[::-1]
-        busy = {}
-        for i, conn in enumerate(self.conns):
-            if pending:
-                job_id, (params, seed) = pending.pop()
-                self._send(i, (job_id, params, seed))
-                busy[i] = job_id
-        while busy:
-            ready = wait([self.conns[i] for i in busy] + [self.procs[i].sentinel for i in busy], timeout=5.0)
-            for i in list(busy):
-                conn = self.conns[i]
-                if conn in ready or conn.poll():
-                    try:
-                        msg = conn.recv()
-                    except (EOFError, OSError):
-                        self.procs[i].join(timeout=1.0)
-                        raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
-                    if msg[0] == "error":
-                        raise RuntimeError(f"worker {msg[1]} failed: {msg[2]}")
-                    results[msg[1]] = msg[2]
-                    del busy[i]
-                    if pending:
-                        job_id, (params, seed) = pending.pop()
-                        self._send(i, (job_id, params, seed))
-                        busy[i] = job_id
-                elif not self.procs[i].is_alive():
-                    raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})")
-        return results
-
-    def close(self):
-        for conn in self.conns:
-            try:
-                conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-        for p in self.procs:
-            p.join(timeout=2.0)
-            if p.is_alive():
-                p.terminate()
+def make_env(cfg, index):
+    """The training world; every episode is reset with its own seed, so `index` seeds nothing."""
+    return Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, randomize=cfg.randomize,
+                  rand_level=cfg.rand_level, reward=cfg.reward, spring_params=go1_env.spring_params(asdict(cfg)))
 
 
 # --- files --------------------------------------------------------------------------------------------
@@ -293,24 +219,11 @@ PROGRESS_FIELDS = ["iteration", "env_steps", "wall_time", "mean_return", "max_re
                    "max_height", "distance", "success", "select_return", "select_success"]
 
 
-def save_npz_atomic(path, **arrays):
-    tmp = path + ".tmp.npz"
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
-
-
-def write_json_atomic(path, obj):
-    tmp = path + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(obj, f, indent=2)
-    os.replace(tmp, path)
-
-
 def save_checkpoint(path, theta, norm, iteration, env_steps, wall_time, best_score, best_iteration):
-    save_npz_atomic(path, theta=theta, norm_n=np.array(norm.n), norm_mean=norm.mean, norm_m2=norm.m2,
-                    iteration=np.array(iteration), env_steps=np.array(env_steps),
-                    wall_time=np.array(wall_time), best_score=np.array(best_score),
-                    best_iteration=np.array(best_iteration))
+    arrays = dict(theta=theta, norm_n=np.array(norm.n), norm_mean=norm.mean, norm_m2=norm.m2,
+                  iteration=np.array(iteration), env_steps=np.array(env_steps), wall_time=np.array(wall_time),
+                  best_score=np.array(best_score), best_iteration=np.array(best_iteration))
+    common.write_file(path, lambda f: np.savez(f, **arrays))
 
 
 def load_checkpoint(path, theta_size):
@@ -324,49 +237,19 @@ def load_checkpoint(path, theta_size):
     return ck
 
 
-def prepare_run_dir(cfg):
-    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_{cfg.policy}_seed{cfg.seed}")
-    ckpt = os.path.join(run_dir, "checkpoint.npz")
-    if cfg.resume:
-        if not os.path.isfile(ckpt):
-            raise ValueError(f"--resume: no checkpoint in {run_dir}")
-        with open(os.path.join(run_dir, "config.json")) as f:
-            saved = json.load(f)
-        for key in ("task", "robot", "policy", "seed", "n_directions", "n_top", "step_size", "delta_std"):
-            if saved.get(key) != getattr(cfg, key):
-                raise ValueError(f"--resume: the run in {run_dir} has {key}={saved.get(key)!r}, "
-                                 f"not {getattr(cfg, key)!r}")
-    elif os.path.exists(run_dir) and os.listdir(run_dir) and not cfg.overwrite:
-        raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
-    try:
-        os.makedirs(run_dir, exist_ok=True)
-        probe = os.path.join(run_dir, ".write_test")
-        with open(probe, "w"):
-            pass
-        os.remove(probe)
-    except OSError as e:
-        raise ValueError(f"cannot write to run folder {run_dir}: {e.strerror}") from None
-    return run_dir
-
-
 # --- main ----------------------------------------------------------------------------------------------
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Stage 1: ARS for the Go1 jumps (see the module docstring).")
-    for f in fields(Config):
-        flag = "--" + f.name.replace("_", "-")
-        if f.type is bool or isinstance(f.default, bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
-        else:
-            parser.add_argument(flag, type=type(f.default), default=f.default)
-    args = parser.parse_args(argv)
-    return Config(**vars(args))
+    return common.parse_config(Config, argv, "Stage 1: ARS for the Go1 jumps (see the module docstring).")
 
 
 def train(cfg):
     validate(cfg)
-    run_dir = prepare_run_dir(cfg)
+    cfg = go1_env.with_springs(cfg)
+    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_{cfg.policy}_seed{cfg.seed}")
     n_workers = cfg.workers or os.cpu_count() or 1
-    springs = cfg.robot == "springs"
+    config = asdict(cfg) | {"run_dir": run_dir, "stage": 1,
+                            "spring_params": go1_env.robot_config(cfg.robot, go1_env.spring_params(asdict(cfg)))}
+    resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
     rng = np.random.default_rng(cfg.seed)
     theta = initial_theta(cfg.policy, rng)
     norm = Normalizer(OBS_DIM)
@@ -374,29 +257,16 @@ def train(cfg):
     best_score, best_iteration = -np.inf, 0
     ckpt_path = os.path.join(run_dir, "checkpoint.npz")
     progress_path = os.path.join(run_dir, "progress.csv")
-    if cfg.resume:
+    if resuming:
         ck = load_checkpoint(ckpt_path, theta.size)
         theta = ck["theta"]
         norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"], ck["norm_m2"]
         iteration, env_steps, wall_offset = int(ck["iteration"]), int(ck["env_steps"]), float(ck["wall_time"])
         best_score, best_iteration = float(ck["best_score"]), int(ck["best_iteration"])
-        # keep only the progress rows the checkpoint covers
-        with open(progress_path) as f:
-            # a kill during an append can leave a partial last line: keep whole rows only
-            rows = [r for r in csv.DictReader(f)
-                    if r.get("iteration", "").isdigit() and None not in r.values() and int(r["iteration"]) <= iteration]
-        with open(progress_path, "w", newline="") as f:
-            w = csv.DictWriter(f, PROGRESS_FIELDS)
-            w.writeheader()
-            w.writerows(rows)
         print(f"resuming {run_dir} at iteration {iteration}, {env_steps} env steps", flush=True)
-    else:
-        with open(progress_path, "w", newline="") as f:
-            csv.DictWriter(f, PROGRESS_FIELDS).writeheader()
-    config = asdict(cfg) | {"workers": n_workers, "run_dir": run_dir, "stage": 1}
-    write_json_atomic(os.path.join(run_dir, "config.json"), config)
+    common.trim_progress(progress_path, PROGRESS_FIELDS, "iteration", iteration)
 
-    pool = WorkerPool(n_workers, cfg.task, springs, cfg.obs_noise, cfg.randomize, cfg.rand_level, cfg.reward)
+    pool = common.WorkerPool(n_workers, functools.partial(make_env, cfg), rollout)
     t_start = time.time() - wall_offset
     try:
         while env_steps < cfg.max_env_steps:
@@ -408,10 +278,10 @@ def train(cfg):
             for k in range(cfg.n_directions):
                 for sign in (+1.0, -1.0):
                     jobs.append((policy_params(theta + sign * cfg.delta_std * deltas[k], cfg.policy, mean, std),
-                                 episode_seed(cfg.seed, iteration, len(jobs))))
+                                 common.train_seed(cfg.seed, "ars_train", iteration, len(jobs))))
             for e in range(cfg.eval_episodes):
                 jobs.append((policy_params(theta, cfg.policy, mean, std),
-                             episode_seed(cfg.seed + 10_000, iteration, e)))
+                             common.train_seed(cfg.seed, "ars_eval", iteration, e)))
             results = pool.run(jobs)
             train_res, eval_res = results[:2 * cfg.n_directions], results[2 * cfg.n_directions:]
             r_plus = np.array([r["return"] for r in train_res[0::2]])
@@ -444,15 +314,14 @@ def train(cfg):
             last = env_steps >= cfg.max_env_steps
             if iteration % cfg.select_every == 0 or last:
                 params = policy_params(theta, cfg.policy, norm.mean, norm.std)
-                sel = pool.run([(params, episode_seed(cfg.seed + 20_000, 0, e)) for e in range(cfg.select_episodes)])
+                sel = pool.run([(params, s) for s in select_seeds(cfg.seed, cfg.select_episodes)])
                 row["select_return"] = float(np.mean([r["return"] for r in sel]))
                 row["select_success"] = float(np.mean([r["metrics"]["success"] for r in sel]))
                 if row["select_return"] > best_score:
                     best_score, best_iteration = row["select_return"], iteration
                     go1_env.save_stage1(os.path.join(run_dir, "policy.npz"), params, cfg.task, cfg.robot,
                                         config | {"selected_iteration": iteration, "selected_score": best_score})
-            with open(progress_path, "a", newline="") as f:
-                csv.DictWriter(f, PROGRESS_FIELDS).writerow(row)
+            common.append_row(progress_path, PROGRESS_FIELDS, row)
             save_checkpoint(ckpt_path, theta, norm, iteration, env_steps, wall, best_score, best_iteration)
             eta = wall / max(env_steps, 1) * max(cfg.max_env_steps - env_steps, 0)
             ev = (f" | eval {row['eval_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "

@@ -17,6 +17,7 @@ import sys
 
 import numpy as np
 
+import common
 import go1_env
 from go1_env import Go1Env, PolicyFileError, Stage1Controller
 
@@ -29,11 +30,22 @@ def load_policy(path):
         raise PolicyFileError(f"policy file {path} does not exist")
     if path.endswith(".pt"):
         import ppo  # torch only when a stage-2 file is asked for
-        return ppo.load_stage2_runner(path)
+        stage, meta, _, make = ppo.load_stage2_runner(path)
+        return stage, meta, make
     params, meta = go1_env.load_stage1(path)
-    springs = meta["robot"] == "springs"
+    return 1, meta, lambda env: Stage1Controller(params, env.home_action, meta["task"])
 
-    return 1, meta, springs, lambda env: Stage1Controller(params, env.home_action, meta["task"])
+
+def policy_env(path, springs=None, **kw):
+    """The policy file's controller and its world: the robot it was trained on (every spring
+    constant the file records), with the spring flags in `springs` on top; notes on stderr."""
+    stage, meta, make = load_policy(path)
+    params, notes = go1_env.trained_springs(path, meta, springs)
+    for note in notes:
+        print(f"note: {note}", file=sys.stderr)
+    env = Go1Env(meta["task"], springs=meta["robot"] == "springs", spring_params=params, flight_flag=(stage == 2),
+                 reward_stage=stage, **training_reward(stage, meta), **kw)
+    return stage, meta, env, make(env)
 
 
 def training_reward(stage, meta):
@@ -58,15 +70,12 @@ def run_policy_episode(env, controller, seed):
     return m
 
 
-def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
+def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip="", springs=None):
     """One episode rendered headless with PyBullet's CPU renderer, written as an animated GIF;
     optionally also a strip of six snapshots side by side (paper Figs. 1-2)."""
     from PIL import Image
 
-    stage, meta, springs, make = load_policy(policy_path)
-    env = Go1Env(meta["task"], springs=springs, obs_noise=True, flight_flag=(stage == 2), reward_stage=stage,
-                 **training_reward(stage, meta))
-    controller = make(env)
+    stage, meta, env, controller = policy_env(policy_path, springs)
     p = env.p
     every = max(1, int(round(1.0 / (fps * go1_env.POLICY_DT))))
     frames = []
@@ -84,13 +93,14 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip=""):
 
     go1_env.run_episode(env, controller, seed=seed, on_step=snap)
     env.close()
-    frames[0].save(path, save_all=True, append_images=frames[1:], duration=int(1000 / fps), loop=0)
+    common.write_file(path, lambda f: frames[0].save(f, format="GIF", save_all=True, append_images=frames[1:],
+                                                     duration=int(1000 / fps), loop=0), kept="")
     if strip:
         picks = [frames[int(i)] for i in np.linspace(0, min(len(frames) - 1, int(1.6 * fps)), 6)]
         sheet = Image.new("RGB", (width * len(picks), height))
         for i, im in enumerate(picks):
             sheet.paste(im, (i * width, 0))
-        sheet.save(strip)
+        common.write_file(strip, lambda f: sheet.save(f, format="PNG"), kept="")
     return len(frames)
 
 
@@ -102,15 +112,13 @@ def summarise(episodes):
     return out
 
 
-def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False):
-    stage, meta, springs, make = load_policy(path)
-    env = Go1Env(meta["task"], springs=springs, obs_noise=obs_noise, flight_flag=(stage == 2),
-                 reward_stage=stage, randomize=randomize, **training_reward(stage, meta))
-    controller = make(env)
+def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, springs=None):
+    stage, meta, env, controller = policy_env(path, springs, obs_noise=obs_noise, randomize=randomize)
     eps = [run_policy_episode(env, controller, seed + i) for i in range(episodes)]
     env.close()
-    return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": path,
-            "seed": seed, "randomize": randomize, "episodes": eps, "summary": summarise(eps)}
+    return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": path, "seed": seed,
+            "randomize": randomize, "spring_params": go1_env.robot_config(meta["robot"], env.spring_params),
+            "episodes": eps, "summary": summarise(eps)}
 
 
 def print_table(report):
@@ -122,16 +130,12 @@ def print_table(report):
         print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
 
 
-def write_json_atomic(path, obj):
-    d = os.path.dirname(os.path.abspath(path))
+def write_json(path, obj):
     try:
-        os.makedirs(d, exist_ok=True)
-        tmp = path + ".tmp"
-        with open(tmp, "w") as f:
-            json.dump(obj, f)
-        os.replace(tmp, path)
+        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     except OSError as e:
-        raise PolicyFileError(f"cannot write {path}: {e.strerror}") from None
+        raise common.write_error(e, path, kept="") from None
+    common.write_file(path, lambda f: f.write(json.dumps(obj).encode()), kept="")
 
 
 def main(argv=None):
@@ -145,22 +149,26 @@ def main(argv=None):
     parser.add_argument("--randomize", action="store_true", help="a randomised robot every episode (Table II)")
     parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF instead")
     parser.add_argument("--strip", default="", help="with --gif: also a PNG strip of six snapshots")
+    for flag in go1_env.SPRING_FLAGS:
+        parser.add_argument("--" + flag.replace("_", "-"), type=float, default=None,
+                            help="evaluate on a robot with this spring constant instead of the file's")
     args = parser.parse_args(argv)
+    springs = {flag: getattr(args, flag) for flag in go1_env.SPRING_FLAGS}
     try:
         if args.episodes <= 0:
             raise ValueError(f"--episodes must be positive, got {args.episodes}")
         if args.gif:
-            n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip)
+            n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=springs)
             print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
             return
         report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise,
-                          randomize=args.randomize)
+                          randomize=args.randomize, springs=springs)
         print_table(report)
         if args.json:
-            write_json_atomic(args.json, report)
+            write_json(args.json, report)
             print(f"wrote {args.json}")
-    except (ValueError, PolicyFileError) as e:
-        print(f"evaluate.py: error: {e}", file=sys.stderr)
+    except (ValueError, RuntimeError, PolicyFileError) as e:
+        print(f"evaluate.py: error: {str(e).splitlines()[0]}", file=sys.stderr)
         sys.exit(2)
 
 

@@ -34,7 +34,8 @@ Episode metrics, measured every physics step (1 kHz), returned in info["metrics"
     jumps          number of flights with all four feet off the ground for >= 50 ms in which
                    the trunk rose at least 2 cm (a fast crouch also lifts the feet)
     success        no early termination and upright (trunk z . world z > 0.85) at the end;
-                   for the back-flip also a backward rotation of at least 2 pi - 0.35 rad
+                   the two jumps also need at least one counted jump (standing still is no
+                   success); the back-flip a backward rotation of at least 2 pi - 0.35 rad
     apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
 
     python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
@@ -50,7 +51,7 @@ import os
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -81,6 +82,7 @@ with _quiet_c_stdout():
     import pybullet
 import pybullet_data
 
+import common
 import rewards
 from springs import SpringParams, Springs
 
@@ -417,13 +419,14 @@ class Go1Env:
         self._q = np.array([s[0] for s in states])
         self._qd = np.array([s[1] for s in states])
         self._prev_tau6 = None
+        self.terminated = False
         self._jumps_rewarded = 0
         self._step_energy = 0.0
         # episode trackers (1 kHz)
         self.m_max_z = pos[2]
         self.m_max_drift = 0.0
         self.m_max_forward = 0.0
-        self.m_max_abs_pitch = abs(self.pitch)
+        self.m_max_abs_pitch = 0.0  # largest |pitch - pitch0|, relative to the settled pitch
         self.m_max_back_pitch = 0.0
         self.m_landing_force = 0.0
         self.in_flight = False
@@ -473,11 +476,10 @@ class Go1Env:
         if -dpitch > self.m_max_back_pitch:  # nose up is negative pitch
             self.m_max_back_pitch = -dpitch
         forces = self._contacts()
-        if self.n_contact:
-            f = sum(forces) / self.n_contact
-            self._step_force = max(self._step_force, f)
-            if f > self.m_landing_force:
-                self.m_landing_force = f
+        f = sum(forces) / self.n_contact if self.n_contact else 0.0
+        self._step_force = f  # r_c's f, Eq. (10): the control step's value is its last physics step's
+        if f > self.m_landing_force:
+            self.m_landing_force = f
         if not self.in_flight and self.n_contact == 0:
             self.in_flight, self.flight_start_t, self.flight_start_x, self.flight_apex = True, t_phys, x, z
             self.flight_start_z = z
@@ -509,7 +511,6 @@ class Go1Env:
             q_ref, kp, kd = HOME_Q.tolist(), self.kp_land, self.kd_land
         else:
             q_ref, kp, kd = self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist(), self.kp, self.kd
-        self._step_force = 0.0
         energy = 0.0
         t0 = self.t * POLICY_DT
         for i in range(ACTION_REPEAT):
@@ -622,7 +623,7 @@ class Go1Env:
     def episode_metrics(self, terminated=None):
         """The episode's metrics so far (see the module docstring)."""
         if terminated is None:
-            terminated = getattr(self, "terminated", False)
+            terminated = self.terminated
         distance = (self.x - self.x0) if self.task_name == "pronk" else self.first_distance
         rotation = self.pitch_unwrapped - self.pitch0
         return {"max_height": float(self.m_max_z), "distance": float(distance),
@@ -630,8 +631,9 @@ class Go1Env:
                 "rotation": float(rotation),
                 "jumps": len(self.apex_heights),
                 "success": bool(not terminated and self.upright() > MIN_UPRIGHT
-                                and (self.task_name != "backflip"
-                                     or -rotation >= BACKFLIP_MIN_ROTATION)),
+                                and (self.task_name != "backflip" or -rotation >= BACKFLIP_MIN_ROTATION)
+                                and (self.task_name not in ("jump_in_place", "jump_forward")
+                                     or len(self.apex_heights) >= 1)),
                 "apex_heights": [float(h) for h in self.apex_heights],
                 "jump_distances": [float(d) for d in self.jump_distances],
                 "steps": int(self.t)}
@@ -755,9 +757,64 @@ def save_stage1(path, params, task, robot, config):
     arrays = {k: np.asarray(v) for k, v in params.items() if k != "kind"}
     meta = {"format": "go1-stage1", "kind": params["kind"], "task": task, "robot": robot,
             "stage": 1, "obs_dim": OBS_DIM, "act_dim": ACT_DIM, "config": config}
-    tmp = path + ".tmp.npz"
-    np.savez(tmp, meta=np.array(json.dumps(meta)), **arrays)
-    os.replace(tmp, path)
+    common.write_file(path, lambda f: np.savez(f, meta=np.array(json.dumps(meta)), **arrays))
+
+
+# --- the robot a run trains, and the robot a policy file was trained on -------------------------
+SPRING_FLAGS = {"k_hip": "k_hip", "k_thigh": "k_thigh", "k_calf": "k_calf", "spring_damping": "c"}
+
+
+def spring_params(given, base=None):
+    """SpringParams: base (springs.py's defaults if None) with the flags of `given` (a dict of
+    k_hip, k_thigh, k_calf, spring_damping; None keeps base's value) on top."""
+    changes = {field: float(given[flag]) for flag, field in SPRING_FLAGS.items() if given.get(flag) is not None}
+    for flag, field in SPRING_FLAGS.items():
+        if changes.get(field, 0.0) < 0.0:
+            raise ValueError(f"--{flag.replace('_', '-')} must be zero or positive, got {changes[field]}")
+    return replace(base or SpringParams(), **changes)
+
+
+def with_springs(cfg, base=None):
+    """A config dataclass with its spring flags filled in (base's or springs.py's values where None),
+    for the springs robot; the rigid robot's stay None."""
+    if cfg.robot != "springs":
+        return cfg
+    p = spring_params(cfg.__dict__, base)
+    return replace(cfg, k_hip=p.k_hip, k_thigh=p.k_thigh, k_calf=p.k_calf, spring_damping=p.c)
+
+
+def check_spring_flags(robot, given):
+    if robot != "springs" and any(given.get(flag) is not None for flag in SPRING_FLAGS):
+        raise ValueError("the spring flags (--k-hip, --k-thigh, --k-calf, --spring-damping) need --robot springs")
+
+
+def robot_config(robot, params):
+    """What a config and a policy file record of the robot: every k, c and rest angle."""
+    return asdict(params) if robot == "springs" else None
+
+
+def trained_springs(path, meta, given=None):
+    """The springs a policy file was trained with, `given` flags on top. -> (SpringParams or None
+    for the rigid robot, [one-line notes]): a file that does not record its springs, or flags
+    that differ from the file's, are named in a note."""
+    given = given or {}
+    check_spring_flags(meta["robot"], given)
+    if meta["robot"] != "springs":
+        return None, []
+    saved = (meta.get("config") or {}).get("spring_params")
+    notes = []
+    if saved is None:
+        base = SpringParams()
+        notes.append(f"{path} does not record its springs (a file from before they were saved); using "
+                     f"springs.py's k_thigh={base.k_thigh:g}, k_calf={base.k_calf:g}, c={base.c:g}")
+    else:
+        base = SpringParams(**saved)
+    params = spring_params(given, base)
+    diff = [f"{k}={getattr(params, k):g} (trained with {getattr(base, k):g})"
+            for k in asdict(params) if getattr(params, k) != getattr(base, k)]
+    if diff:
+        notes.append(f"{path}: a different robot than it was trained on: " + ", ".join(diff))
+    return params, notes
 
 
 def load_stage1(path, task=None, robot=None):

@@ -25,27 +25,28 @@ Run folder runs/<task>_<robot>_stage2_seed<seed>/: config.json, progress.csv, ch
 (for --resume) and policy.pt (what evaluate.py loads): the last update's network, or with
 --select-every K the best of the fine-tuning networks scored every K updates (select_score);
 with --bc-select as well, the best-scored behaviour-cloning round's network is the first of them.
+Every rollout is whole episodes, each seeded from a hash of (seed, update, index), in that order:
+a run is the same for any number of workers, and --resume continues it exactly.
 """
-import argparse
 import copy
-import csv
+import functools
+import itertools
 import json
 import math
-import multiprocessing as mp
 import os
 import sys
 import time
-import traceback
-from dataclasses import asdict, dataclass, fields
-from multiprocessing.connection import wait
+from dataclasses import asdict, dataclass
 
 import numpy as np
 import torch
 import torch.nn as nn
 
+import common
 import go1_env
 import rewards
-from go1_env import ACT_DIM, OBS_DIM, OBS_DIM_FLIGHT, Go1Env, PolicyFileError, Stage1Controller, check_task
+from go1_env import ACT_DIM, OBS_DIM_FLIGHT, Go1Env, PolicyFileError, Stage1Controller, check_task
+from springs import SpringParams
 
 torch.set_num_threads(1)
 
@@ -70,7 +71,7 @@ class Config:
     freeze_norm: bool = False  # not in the paper: the observation normaliser stops updating when the
     # cloning ends, so the cloned network's inputs keep their meaning (measured on the back-flip: the
     # clone's normaliser moved by 50 k steps of its own rollouts alone took it from 60 % to 10 % flips)
-    rollout_steps: int = 4096  # transitions per update, all workers together
+    rollout_steps: int = 4096  # transitions per update at least: whole episodes, all workers together
     minibatch: int = 128
     epochs: int = 10
     lr: float = 2e-4
@@ -100,6 +101,10 @@ class Config:
     w_a: float = 0.1  # imitation reward scale
     w_b: float = 2.0  # imitation reward sharpness [1 / action^2]
     obs_noise: bool = True
+    k_hip: float = None  # [N m/rad] spring stiffness (springs robot; None = the stage-1 file's)
+    k_thigh: float = None  # [N m/rad]
+    k_calf: float = None  # [N m/rad]
+    spring_damping: float = None  # [N m s/rad] c of every active spring
     randomize: bool = False  # domain randomisation (Table II) in every episode
     rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
     workers: int = 0  # rollout processes; 0 = number of cores
@@ -152,6 +157,8 @@ def validate(cfg):
     if cfg.d_flight and cfg.task != "jump_forward":
         raise ValueError(f"--d-flight is for jump_forward's distance reward, not {cfg.task}")
     rewards.constants(cfg.task, 2, cfg.reward)  # an unknown name or a bad value: one line that says so
+    go1_env.check_spring_flags(cfg.robot, asdict(cfg))
+    go1_env.spring_params(asdict(cfg))
     if cfg.resume and cfg.overwrite:
         raise ValueError("choose either --resume or --overwrite, not both")
 
@@ -242,26 +249,17 @@ class RunningNorm:
 
 
 # --- GAE (Schulman et al. 2016) ---------------------------------------------------------------------
-def gae(rewards_, values, terminated, truncated, trunc_values, last_value, gamma, lam):
-    """Advantages and returns for one worker's rollout, all arrays (T,).
-
-    terminated[t]: s_{t+1} is terminal (no bootstrap). truncated[t]: the time limit ended the
-    episode after step t; its last real observation has value trunc_values[t]. last_value:
-    V(s_T) for the rollout's cut, bootstrapped unless the last step ended an episode."""
+def gae(rewards_, values, last_value, gamma, lam):
+    """Advantages and returns of one whole episode, arrays (T,). last_value is V(s_T): the value of
+    the last observation if the time limit truncated the episode (the task goes on, so bootstrap),
+    0 if it terminated early (a true end)."""
     T = len(rewards_)
     adv = np.zeros(T)
-    next_adv = 0.0
+    next_adv, next_v = 0.0, last_value
     for t in reversed(range(T)):
-        if terminated[t]:
-            next_v, cont = 0.0, 0.0
-        elif truncated[t]:
-            next_v, cont = trunc_values[t], 0.0
-        else:
-            next_v = values[t + 1] if t + 1 < T else last_value
-            cont = 1.0
         delta = rewards_[t] + gamma * next_v - values[t]  # TD error
-        next_adv = delta + gamma * lam * cont * next_adv
-        adv[t] = next_adv
+        next_adv = delta + gamma * lam * next_adv
+        adv[t], next_v = next_adv, values[t]
     return adv, adv + values
 
 
@@ -271,150 +269,88 @@ def ppo_loss(new_logp, old_logp, adv, clip):
     return -torch.min(ratio * adv, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * adv).mean()
 
 
-# --- rollout workers ----------------------------------------------------------------------------------
+# --- rollouts: one whole episode per job ----------------------------------------------------------------
 def stage2_env(c, seed=0):
     """The training world of a config dict: the rollout workers and the selection scoring use this
-    one constructor, so that both pay the same reward."""
+    one constructor, so that both pay the same reward on the same robot."""
+    springs = SpringParams(**c["spring_params"]) if c["spring_params"] else None
     return Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"], seed=seed, flight_flag=True,
-                  reward_stage=2, randomize=c["randomize"], rand_level=c["rand_level"],
+                  reward_stage=2, randomize=c["randomize"], rand_level=c["rand_level"], spring_params=springs,
                   h_until_landing=c["h_until_landing"], d_flight=c["d_flight"], reward=c.get("reward", ""))
 
 
 class RolloutWorker:
-    """One env, its stage-1 controller (the imitation target) and the episode in progress."""
+    """One env and its stage-1 controller (the imitation target)."""
 
-    def __init__(self, index, cfg_dict, stage1_params):
+    def __init__(self, cfg_dict, stage1_params):
         self.cfg = cfg_dict
-        self.env = stage2_env(cfg_dict, seed=cfg_dict["seed"] * 1000 + index)
+        self.env = stage2_env(cfg_dict)
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, cfg_dict["task"])
-        self.rng = np.random.default_rng([cfg_dict["seed"], index])
-        self.obs = None
         self.privileged = cfg_dict["critic_privileged"]
+
+    def close(self):
+        self.env.close()
 
     def critic_input(self, s, info):
         return np.concatenate([s, privileged(self.env, info)]) if self.privileged else s
 
-    def _new_episode(self):
-        self.obs, self.info = self.env.reset()
-        self.teacher.reset()
-        self.ep_return, self.ep_terms = 0.0, {}
-
-    def collect(self, n_steps, actor, critic, log_std, mean, std, phase):
-        T = n_steps
-        out = {k: np.zeros((T, OBS_DIM_FLIGHT)) for k in ("obs_raw", "obs")}
-        out["critic_in"] = np.zeros((T, OBS_DIM_FLIGHT + (PRIVILEGED if self.privileged else 0)))
-        out.update({k: np.zeros((T, ACT_DIM)) for k in ("actions", "a_ars", "mu")})
-        out.update({k: np.zeros(T) for k in ("logp", "values", "rewards", "trunc_values", "imit_err")})
-        out.update({k: np.zeros(T, dtype=bool) for k in ("terminated", "truncated")})
-        episodes = []
+    def episode(self, job):
+        """One episode from reset(seed) to its end. phase: imitation | finetune (the network acts),
+        teacher (stage 1 acts, cloning data) or student (the network acts, stage 1 labels)."""
+        actor, critic, log_std, mean, std, phase, seed = job
+        rng = np.random.default_rng([seed, 2])  # action noise, apart from the env's two streams
         std_a = np.exp(log_std)
-
-        def value_of(o, info):  # V of a raw observation, for the bootstrap at truncation and at the end
-            return np_forward(critic, self.critic_input(np.clip((o - mean) / std, -10.0, 10.0), info))[0]
-
-        if self.obs is None:
-            self._new_episode()
-        for t in range(T):
-            s = np.clip((self.obs - mean) / std, -10.0, 10.0)
+        obs, info = self.env.reset(seed=seed)
+        self.teacher.reset()
+        out = {k: [] for k in ("obs_raw", "obs", "critic_in", "actions", "a_ars", "logp", "values", "rewards",
+                               "imit_err")}
+        ep_return, terms = 0.0, {}
+        while True:
+            s = np.clip((obs - mean) / std, -10.0, 10.0)
             mu = np_forward(actor, s)
-            a = mu + std_a * self.rng.standard_normal(ACT_DIM)
+            a = mu + std_a * rng.standard_normal(ACT_DIM)
             logp = float(-0.5 * (((a - mu) / std_a) ** 2).sum() - np.log(std_a).sum() - 0.5 * ACT_DIM * math.log(2 * math.pi))
-            a_ars, landing = self.teacher.act(self.obs, self.info)  # what stage 1 would do here
+            a_ars, landing = self.teacher.act(obs, info)  # what stage 1 would do here
             if phase == "teacher":  # behaviour-cloning data: the stage-1 controller itself acts,
                 # with a little noise so that the data also covers states just off its path (DART)
                 mu = a_ars.copy()
-                a = a_ars + self.cfg["bc_noise"] * self.rng.standard_normal(ACT_DIM)
+                a = a_ars + self.cfg["bc_noise"] * rng.standard_normal(ACT_DIM)
             elif phase == "student":  # DAgger rounds: the network acts, stage 1 only labels
-                a = mu + self.cfg["bc_noise"] * self.rng.standard_normal(ACT_DIM)
+                a = mu + self.cfg["bc_noise"] * rng.standard_normal(ACT_DIM)
             a_env = np.clip(a, -1.0, 1.0)
-            obs, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
+            c_in = self.critic_input(s, info)
+            obs_next, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             r = rewards.r_imitation(a_env, a_ars, self.cfg["w_a"], self.cfg["w_b"]) if phase == "imitation" else r_env
-            out["obs_raw"][t], out["obs"][t], out["actions"][t], out["mu"][t] = self.obs, s, a, mu
-            out["a_ars"][t], out["logp"][t], out["rewards"][t] = a_ars, logp, r
-            out["critic_in"][t] = c_in = self.critic_input(s, self.info)
-            out["values"][t] = np_forward(critic, c_in)[0]
-            out["imit_err"][t] = float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars))
-            out["terminated"][t], out["truncated"][t] = terminated, truncated
-            self.ep_return += r
+            for k, v in (("obs_raw", obs), ("obs", s), ("critic_in", c_in), ("actions", a), ("a_ars", a_ars),
+                         ("logp", logp), ("values", np_forward(critic, c_in)[0]), ("rewards", r),
+                         ("imit_err", float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars)))):
+                out[k].append(v)
+            ep_return += r
             for k, v in info["terms"].items():
-                self.ep_terms[k] = self.ep_terms.get(k, 0.0) + v
-            self.obs, self.info = obs, info
-            if truncated:
-                out["trunc_values"][t] = value_of(obs, info)
+                terms[k] = terms.get(k, 0.0) + v
+            obs = obs_next
             if terminated or truncated:
-                m = info["metrics"]
-                episodes.append({"return": self.ep_return, "terms": self.ep_terms, "max_height": m["max_height"],
-                                 "distance": m["distance"], "success": m["success"],
-                                 "landing_force": m["landing_force"]})
-                self._new_episode()
-        out["last_value"] = float(value_of(self.obs, self.info))
-        out["episodes"] = episodes
+                break
+        out = {k: np.array(v) for k, v in out.items()}
+        s = np.clip((obs - mean) / std, -10.0, 10.0)
+        out["last_value"] = float(np_forward(critic, self.critic_input(s, info))[0]) if truncated else 0.0
+        m = info["metrics"]
+        out["episode"] = {"return": ep_return, "terms": terms, "max_height": m["max_height"],
+                          "distance": m["distance"], "success": m["success"], "landing_force": m["landing_force"]}
         return out
 
 
-def worker_main(index, conn, cfg_dict, stage1_params):
-    try:
-        worker = RolloutWorker(index, cfg_dict, stage1_params)
-        while True:
-            msg = conn.recv()
-            if msg is None:
-                break
-            conn.send(("ok", index, worker.collect(*msg)))
-    except (EOFError, KeyboardInterrupt):
-        pass
-    except Exception as e:
-        conn.send(("error", index, f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
+def make_worker(cfg_dict, stage1_params, index):
+    return RolloutWorker(cfg_dict, stage1_params)
 
 
-class WorkerPool:
-    """Worker processes, each with its own env; a dead or failing worker stops the run."""
-
-    def __init__(self, n, cfg_dict, stage1_params):
-        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-        self.procs, self.conns = [], []
-        for i in range(n):
-            parent, child = ctx.Pipe()
-            p = ctx.Process(target=worker_main, args=(i, child, cfg_dict, stage1_params), daemon=True)
-            p.start()
-            child.close()
-            self.procs.append(p)
-            self.conns.append(parent)
-
-    def collect(self, steps_each, *args):
-        for i, conn in enumerate(self.conns):
-            try:
-                conn.send((steps_each, *args))
-            except OSError:
-                self.procs[i].join(timeout=1.0)
-                raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
-        results = [None] * len(self.conns)
-        while any(r is None for r in results):
-            waiting = [i for i, r in enumerate(results) if r is None]
-            ready = wait([self.conns[i] for i in waiting] + [self.procs[i].sentinel for i in waiting], timeout=5.0)
-            for i in waiting:
-                if self.conns[i] in ready or self.conns[i].poll():
-                    try:
-                        msg = self.conns[i].recv()
-                    except (EOFError, OSError):
-                        self.procs[i].join(timeout=1.0)
-                        raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})") from None
-                    if msg[0] == "error":
-                        raise RuntimeError(f"worker {msg[1]} failed: {msg[2]}")
-                    results[i] = msg[2]
-                elif not self.procs[i].is_alive():
-                    raise RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})")
-        return results
-
-    def close(self):
-        for conn in self.conns:
-            try:
-                conn.send(None)
-            except (BrokenPipeError, OSError):
-                pass
-        for p in self.procs:
-            p.join(timeout=2.0)
-            if p.is_alive():
-                p.terminate()
+def collect(pool, model, norm, phase, n_steps, seeds):
+    """Whole episodes, in the order of `seeds`, until they hold at least n_steps transitions: the
+    same episodes for any number of workers."""
+    net = (numpy_weights(model.actor), numpy_weights(model.critic), model.log_std.detach().numpy().copy(),
+           norm.mean.copy(), norm.std.copy(), phase)
+    jobs = (net + (s,) for s in seeds)
+    return pool.run(jobs, enough=lambda eps: sum(len(e["rewards"]) for e in eps) >= n_steps)
 
 
 # --- policy file --------------------------------------------------------------------------------------
@@ -425,9 +361,7 @@ def save_policy(path, model, norm, task, robot, config):
     obj = {"format": FORMAT, "task": task, "robot": robot, "stage": 2, "obs_dim": OBS_DIM_FLIGHT,
            "act_dim": ACT_DIM, "actor": model.actor.state_dict(), "log_std": model.log_std.detach().clone(),
            "obs_mean": torch.tensor(norm.mean), "obs_std": torch.tensor(norm.std), "config": json.dumps(config)}
-    tmp = path + ".tmp"
-    torch.save(obj, tmp)
-    os.replace(tmp, path)
+    common.write_file(path, lambda f: torch.save(obj, f))
 
 
 def load_policy(path, task=None, robot=None):
@@ -475,31 +409,7 @@ def load_stage2_runner(path):
 
 # --- main ----------------------------------------------------------------------------------------------
 def parse_args(argv=None):
-    parser = argparse.ArgumentParser(description="Stage 2: PPO warm-started from a stage-1 policy (see the docstring).")
-    for f in fields(Config):
-        flag = "--" + f.name.replace("_", "-")
-        if isinstance(f.default, bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
-        else:
-            parser.add_argument(flag, type=type(f.default), default=f.default)
-    return Config(**vars(parser.parse_args(argv)))
-
-
-def prepare_run_dir(cfg):
-    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage2_seed{cfg.seed}")
-    if cfg.resume:
-        if not os.path.isfile(os.path.join(run_dir, "checkpoint.pt")):
-            raise ValueError(f"--resume: no checkpoint in {run_dir}")
-    elif os.path.exists(run_dir) and os.listdir(run_dir) and not cfg.overwrite:
-        raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
-    try:
-        os.makedirs(run_dir, exist_ok=True)
-        probe = os.path.join(run_dir, ".write_test")
-        open(probe, "w").close()
-        os.remove(probe)
-    except OSError as e:
-        raise ValueError(f"cannot write to run folder {run_dir}: {e.strerror}") from None
-    return run_dir
+    return common.parse_config(Config, argv, "Stage 2: PPO warm-started from a stage-1 policy (see the docstring).")
 
 
 PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", "r_h", "r_c", "r_d", "r_s",
@@ -508,14 +418,14 @@ PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", "
 
 
 def select_score(env, model, norm, seed, n_episodes):
-    """Mean dense return of the network's mean action on n_episodes fixed-seed episodes (seeds
-    from seed + 30000, apart from training's and from evaluate.py's 1000-1019 and 5000-5049)."""
+    """Mean dense return of the network's mean action on n_episodes fixed episodes, the same for
+    every candidate network (seeds of their own, apart from training's and evaluation's)."""
     runner = Stage2Runner(numpy_weights(model.actor), norm.mean.copy(), norm.std.copy())
-    seeds = np.random.SeedSequence([seed + 30_000]).generate_state(n_episodes)
-    return float(np.mean([go1_env.run_episode(env, runner, seed=int(s))[0] for s in seeds]))
+    seeds = [common.train_seed(seed, "ppo_select", e) for e in range(n_episodes)]
+    return float(np.mean([go1_env.run_episode(env, runner, seed=s)[0] for s in seeds]))
 
 
-def behaviour_cloning(cfg, model, norm, pool, n_workers, rng, score=None):
+def behaviour_cloning(cfg, model, norm, pool, score=None):
     """Not in the paper (an option): supervised regression of the actor's mean onto the stage-1
     controller's actions, in rounds (DAgger, Ross et al. 2011). Round 1 lets stage 1 drive; later
     rounds let the network drive while stage 1, run alongside, labels the states it reaches; each
@@ -531,12 +441,12 @@ def behaviour_cloning(cfg, model, norm, pool, n_workers, rng, score=None):
     t0 = time.time()
     raws, targets = [], []
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
-    per_round = math.ceil(cfg.bc_steps / cfg.bc_rounds / n_workers)
+    per_round = math.ceil(cfg.bc_steps / cfg.bc_rounds)
     best = None  # (score, round, actor weights, normaliser n, mean, m2)
     for k in range(cfg.bc_rounds):
-        parts = pool.collect(per_round, numpy_weights(model.actor), numpy_weights(model.critic),
-                             model.log_std.detach().numpy().copy(), norm.mean.copy(), norm.std.copy(),
-                             "teacher" if k == 0 else "student")
+        seeds = (common.train_seed(cfg.seed, "ppo_rollout", 0, k, j) for j in itertools.count())
+        parts = collect(pool, model, norm, "teacher" if k == 0 else "student", per_round, seeds)
+        rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 0, k))
         raw = np.concatenate([p["obs_raw"] for p in parts])
         raws.append(raw)
         targets.append(np.concatenate([p["a_ars"] for p in parts]))
@@ -554,7 +464,7 @@ def behaviour_cloning(cfg, model, norm, pool, n_workers, rng, score=None):
                 bc_opt.step()
         with torch.no_grad():
             err = (model.actor(obs).clamp(-1, 1) - target).norm(dim=-1).mean().item()
-        eps = [e for p in parts for e in p["episodes"]]
+        eps = [p["episode"] for p in parts]
         who = "stage 1" if k == 0 else "network"
         jumps = (f", {who} drove: h {np.mean([e['max_height'] for e in eps]):.3f} m, "
                  f"ok {np.mean([e['success'] for e in eps]):.0%}") if eps else ""
@@ -577,66 +487,61 @@ def behaviour_cloning(cfg, model, norm, pool, n_workers, rng, score=None):
 def train(cfg):
     validate(cfg)
     stage1_params, stage1_meta = go1_env.load_stage1(cfg.init, task=cfg.task, robot=cfg.robot)
-    run_dir = prepare_run_dir(cfg)
+    springs, notes = go1_env.trained_springs(cfg.init, stage1_meta, asdict(cfg))
+    for note in notes:
+        print(f"note: {note}", flush=True)
+    cfg = go1_env.with_springs(cfg, springs)
+    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage2_seed{cfg.seed}")
+    config = asdict(cfg) | {"run_dir": run_dir, "stage": 2, "spring_params": go1_env.robot_config(cfg.robot, springs)}
+    resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
     n_workers = cfg.workers or os.cpu_count() or 1
-    steps_each = math.ceil(cfg.rollout_steps / n_workers)
     torch.manual_seed(cfg.seed)
-    rng = np.random.default_rng(cfg.seed)
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
-    update, env_steps, phase, phase_steps, wall_offset = 0, 0, "imitation", 0, 0.0
+    update, env_steps, phase_steps, wall_offset = 0, 0, 0, 0.0
+    phase = "imitation" if cfg.imitation_steps > 0 else "finetune"
     best_score, best_update, select_env = -math.inf, 0, None
 
     def selection_env():  # made once, in this process, while the workers wait
         nonlocal select_env
         if select_env is None:
-            select_env = stage2_env(asdict(cfg))
+            select_env = stage2_env(config)
         return select_env
-    if cfg.imitation_steps == 0:
-        phase = "finetune"
     ckpt_path, progress_path = os.path.join(run_dir, "checkpoint.pt"), os.path.join(run_dir, "progress.csv")
     policy_path = os.path.join(run_dir, "policy.pt")
-    if cfg.resume:
+
+    def save_checkpoint():
+        ck = {"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
+              "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2), "update": update,
+              "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "wall_time": time.time() - t_start,
+              "best_score": best_score, "best_update": best_update}
+        common.write_file(ckpt_path, lambda f: torch.save(ck, f))
+    if resuming:
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"].numpy(), ck["norm_m2"].numpy()
         update, env_steps, phase_steps = int(ck["update"]), int(ck["env_steps"]), int(ck["phase_steps"])
         phase, wall_offset = ck["phase"], float(ck["wall_time"])
-        best_score, best_update = float(ck.get("best_score", -math.inf)), int(ck.get("best_update", 0))
-        rng = np.random.default_rng([cfg.seed, update])
-        torch.manual_seed(cfg.seed + update)
-        with open(progress_path) as f:
-            # a kill during an append can leave a partial last line: keep whole rows only
-            rows = [r for r in csv.DictReader(f)
-                    if r.get("update", "").isdigit() and None not in r.values() and int(r["update"]) <= update]
-        with open(progress_path, "w", newline="") as f:
-            w = csv.DictWriter(f, PROGRESS_FIELDS)
-            w.writeheader()
-            w.writerows(rows)
+        best_score, best_update = float(ck["best_score"]), int(ck["best_update"])
         print(f"resuming {run_dir} at update {update} ({phase}), {env_steps} env steps", flush=True)
-    else:
-        with open(progress_path, "w", newline="") as f:
-            csv.DictWriter(f, PROGRESS_FIELDS).writeheader()
-    config = asdict(cfg) | {"workers": n_workers, "run_dir": run_dir, "stage": 2}
-    with open(os.path.join(run_dir, "config.json"), "w") as f:
-        json.dump(config, f, indent=2)
+    common.trim_progress(progress_path, PROGRESS_FIELDS, "update", update)
 
-    cfg_dict = asdict(cfg)
-    pool = WorkerPool(n_workers, cfg_dict, stage1_params)
+    pool = common.WorkerPool(n_workers, functools.partial(make_worker, config, stage1_params), RolloutWorker.episode)
     total_budget = cfg.imitation_steps + cfg.finetune_steps
     t_start = time.time() - wall_offset
     try:
-        if cfg.bc_steps > 0 and not cfg.resume:
+        if cfg.bc_steps > 0 and not resuming:
             score = None
             if cfg.bc_select:
                 score = lambda m, n: select_score(selection_env(), m, n, cfg.seed, cfg.select_episodes)  # noqa: E731
-            clone_score = behaviour_cloning(cfg, model, norm, pool, n_workers, rng, score=score)
+            clone_score = behaviour_cloning(cfg, model, norm, pool, score=score)
             if clone_score is not None:  # the clone is the first candidate (update 0)
                 best_score = clone_score
                 save_policy(policy_path, model, norm, cfg.task, cfg.robot,
                             config | {"selected_update": 0, "selected_score": best_score})
+            save_checkpoint()  # a kill from here on resumes after the cloning
         while True:
             budget = cfg.imitation_steps if phase == "imitation" else cfg.finetune_steps
             if phase_steps >= budget:
@@ -645,42 +550,35 @@ def train(cfg):
                     continue
                 break
             t0 = time.time()
-            actor_w, critic_w = numpy_weights(model.actor), numpy_weights(model.critic)
-            log_std = model.log_std.detach().numpy().copy()
-            mean, std = norm.mean.copy(), norm.std.copy()
-            parts = pool.collect(steps_each, actor_w, critic_w, log_std, mean, std, phase)
+            seeds = (common.train_seed(cfg.seed, "ppo_rollout", 1, update, j) for j in itertools.count())
+            parts = collect(pool, model, norm, phase, cfg.rollout_steps, seeds)
             t_collect = time.time() - t0
 
             gamma = cfg.gamma_imitation if phase == "imitation" else cfg.gamma
-            advs, rets = [], []
-            for part in parts:  # GAE per worker: each is its own stream of episodes
-                a, r = gae(part["rewards"], part["values"], part["terminated"], part["truncated"],
-                           part["trunc_values"], part["last_value"], gamma, cfg.gae_lambda)
-                advs.append(a)
-                rets.append(r)
+            advs, rets = zip(*(gae(p["rewards"], p["values"], p["last_value"], gamma, cfg.gae_lambda) for p in parts))
             cat = lambda k: np.concatenate([p[k] for p in parts])  # noqa: E731
             obs_b = torch.as_tensor(cat("obs"), dtype=torch.float32)
             crit_b = torch.as_tensor(cat("critic_in"), dtype=torch.float32)
             act_b = torch.as_tensor(cat("actions"), dtype=torch.float32)
             logp_b = torch.as_tensor(cat("logp"), dtype=torch.float32)
             adv_b = torch.as_tensor(np.concatenate(advs), dtype=torch.float32)
+            adv_b = (adv_b - adv_b.mean()) / (adv_b.std() + 1e-8)  # normalised over the whole rollout
             ret_b = torch.as_tensor(np.concatenate(rets), dtype=torch.float32)
             N = obs_b.shape[0]
             assert obs_b.shape == (N, OBS_DIM_FLIGHT) and act_b.shape == (N, ACT_DIM)
             assert adv_b.shape == ret_b.shape == logp_b.shape == (N,)
             if not (torch.isfinite(adv_b).all() and torch.isfinite(obs_b).all() and torch.isfinite(crit_b).all()):
-                raise RuntimeError(f"non-finite rollout data at update {update}; the last good checkpoint is kept")
+                raise RuntimeError(f"non-finite rollout data at update {update + 1}; the last good checkpoint is kept")
 
+            rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 1, update))
             pg_losses, v_losses = [], []
             for _ in range(cfg.epochs):
                 perm = rng.permutation(N)
                 for i in range(0, N, cfg.minibatch):
                     idx = torch.as_tensor(perm[i:i + cfg.minibatch])
-                    adv = adv_b[idx]
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-8)
                     dist = model.dist(obs_b[idx])
                     new_logp = dist.log_prob(act_b[idx]).sum(-1)
-                    pg = ppo_loss(new_logp, logp_b[idx], adv, cfg.clip)
+                    pg = ppo_loss(new_logp, logp_b[idx], adv_b[idx], cfg.clip)
                     v = ((model.value(crit_b[idx]) - ret_b[idx]) ** 2).mean()
                     loss = pg + cfg.vf_coef * v - cfg.ent_coef * dist.entropy().sum(-1).mean()
                     if not torch.isfinite(loss):
@@ -696,7 +594,7 @@ def train(cfg):
                 finite = (all(torch.isfinite(p).all() for p in model.parameters())
                           and torch.isfinite(model.actor(obs_b)).all() and torch.isfinite(model.value(crit_b)).all())
             if not finite:
-                raise RuntimeError(f"the update made the network non-finite at update {update}; "
+                raise RuntimeError(f"the update made the network non-finite at update {update + 1}; "
                                    "the last good checkpoint is kept")
             if not cfg.freeze_norm:
                 norm.update(cat("obs_raw"))
@@ -706,20 +604,17 @@ def train(cfg):
             wall = time.time() - t_start
             t_learn = time.time() - t0 - t_collect
 
-            eps = [e for p in parts for e in p["episodes"]]
+            eps = [p["episode"] for p in parts]
             imit_err = float(cat("imit_err").mean())
             row = {"update": update, "phase": phase, "env_steps": env_steps, "wall_time": round(wall, 2),
                    "imitation_error": imit_err, "episodes": len(eps),
                    "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": float(np.mean(pg_losses)),
-                   "v_loss": float(np.mean(v_losses)), "learn_frac": t_learn / (t_learn + t_collect)}
-            if eps:
-                row.update(mean_return=float(np.mean([e["return"] for e in eps])),
-                           max_height=float(np.mean([e["max_height"] for e in eps])),
-                           distance=float(np.mean([e["distance"] for e in eps])),
-                           landing_force=float(np.mean([e["landing_force"] for e in eps])),
-                           success=float(np.mean([e["success"] for e in eps])))
-                for k in ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus"):
-                    row[k] = float(np.mean([e["terms"].get(k, 0.0) for e in eps]))
+                   "v_loss": float(np.mean(v_losses)), "learn_frac": t_learn / (t_learn + t_collect),
+                   "mean_return": float(np.mean([e["return"] for e in eps]))}
+            for k in ("max_height", "distance", "landing_force", "success"):
+                row[k] = float(np.mean([e[k] for e in eps]))
+            for k in ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus"):
+                row[k] = float(np.mean([e["terms"].get(k, 0.0) for e in eps]))
             selected = ""
             if cfg.select_every and phase == "finetune":
                 finetune_updates = math.ceil(phase_steps / N)
@@ -730,26 +625,21 @@ def train(cfg):
                         save_policy(policy_path, model, norm, cfg.task, cfg.robot,
                                     config | {"selected_update": update, "selected_score": best_score})
                     selected = f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_update})"
-            with open(progress_path, "a", newline="") as f:
-                csv.DictWriter(f, PROGRESS_FIELDS).writerow(row)
-            tmp = ckpt_path + ".tmp"
-            torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
-                        "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2), "update": update,
-                        "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "wall_time": wall,
-                        "best_score": best_score, "best_update": best_update, "config": json.dumps(config)}, tmp)
-            os.replace(tmp, ckpt_path)
+            switch = phase == "imitation" and imit_err < cfg.imitation_target
+            if switch:  # decided before the checkpoint, so that a resumed run makes the same switch
+                phase, phase_steps = "finetune", 0
+            common.append_row(progress_path, PROGRESS_FIELDS, row)
             if best_score == -math.inf:  # nothing scored yet: policy.pt is the latest network
                 save_policy(policy_path, model, norm, cfg.task, cfg.robot, config)
+            save_checkpoint()
             eta = wall / max(env_steps, 1) * max(total_budget - env_steps, 0)
-            ep = (f" | R {row['mean_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
-                  f"ok {row['success']:.0%}") if eps else ""
-            print(f"upd {update:4d} {phase:9s} | steps {env_steps:8d} | err {imit_err:.3f}{ep} | "
+            print(f"upd {update:4d} {row['phase']:9s} | steps {env_steps:8d} | err {imit_err:.3f} | R {row['mean_return']:.3f} "
+                  f"h {row['max_height']:.3f} m d {row['distance']:+.3f} m ok {row['success']:.0%} | "
                   f"std {row['policy_std']:.2f} learn {row['learn_frac']:.0%}{selected} | {wall / 60:5.1f} min, "
                   f"ETA {eta / 60:5.1f} min", flush=True)
-            if phase == "imitation" and imit_err < cfg.imitation_target:
-                print(f"imitation reached error {imit_err:.3f} < {cfg.imitation_target} after {phase_steps} steps",
+            if switch:
+                print(f"imitation reached error {imit_err:.3f} < {cfg.imitation_target} after {update} updates",
                       flush=True)
-                phase, phase_steps = "finetune", 0
     finally:
         pool.close()
         if select_env is not None:

@@ -36,7 +36,8 @@ run() {
   echo "  took $((SECONDS - t0)) s"
 }
 want() { [[ " $STAGES " == *" $1 "* ]]; }
-overwrite() { if [ "$SMOKE" = "1" ]; then echo "--overwrite"; fi; }
+MOTIONS=${MOTIONS:-all}  # or some of: jump_in_place_springs jump_in_place_rigid ... backflip_rigid
+motion() { [ "$MOTIONS" = all ] || [[ " $MOTIONS " == *" ${1%_rand} "* ]]; }  # the _rand runs go with theirs
 section_t0=$SECONDS
 section_took() {  # section_took NAME: print the wall time of the section that just ended
   echo "== $1 took $((SECONDS - section_t0)) s (the chain so far: $SECONDS s)"
@@ -58,6 +59,11 @@ wait_runs() {  # wait for the background runs; fail if any of them failed
 }
 trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
 
+copy() { cp "$1" "$2.tmp" && mv "$2.tmp" "$2"; }  # a kill leaves no half-copied file
+# Every run is started with --resume: it continues its run folder from the last checkpoint, or
+# starts from the beginning if the folder has none (killed before it, or new). So running the same
+# command again, with the same RUN, continues a killed chain wherever it was killed.
+
 # start_run NAME N EXT PREFIX CMD...: run CMD, a stage-N training run into $RUN/NAME/stageN, in the
 # background with its log beside it; when it ends, copy its policy.EXT, progress.csv and config.json
 # to $RESULTS_DIR/NAME and print the log's last PREFIX line
@@ -70,9 +76,9 @@ start_run() {
     t0=$SECONDS
     "$@" > "$log" 2>&1 || { echo "! $name: stage $n failed, see $log"; tail -n 3 "$log"; exit 1; }
     mkdir -p "$RESULTS_DIR/$name"
-    cp "$dir/policy.$ext" "$RESULTS_DIR/$name/stage$n.$ext"
-    cp "$dir/progress.csv" "$RESULTS_DIR/$name/stage${n}_progress.csv"
-    cp "$dir/config.json" "$RESULTS_DIR/$name/stage${n}_config.json"
+    copy "$dir/progress.csv" "$RESULTS_DIR/$name/stage${n}_progress.csv"
+    copy "$dir/config.json" "$RESULTS_DIR/$name/stage${n}_config.json"
+    copy "$dir/policy.$ext" "$RESULTS_DIR/$name/stage$n.$ext"  # last: its presence marks the run done
     echo "  $name stage $n took $((SECONDS - t0)) s: $(grep "^$prefix" "$log" | tail -n 1)"
   ) &
 }
@@ -86,12 +92,12 @@ stage1_as() {  # stage1_as NAME TASK ROBOT STEPS [extra flags]: results in $RESU
   # The extra flags come last, so a line's own --seed replaces the default 1 (the last one counts).
   local name=$1 task=$2 robot=$3 steps=$4; shift 4
   local dir="$RUN/$name/stage1"
-  if [ -f "$RESULTS_DIR/$name/stage1.npz" ] && [ "$SMOKE" != "1" ]; then
+  motion "$name" || return 0
+  if [ -f "$RESULTS_DIR/$name/stage1.npz" ]; then
     echo "= $RESULTS_DIR/$name/stage1.npz exists, skipping"; return; fi
   free_slot
-  local resume=""; if [ -f "$dir/checkpoint.npz" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
   start_run "$name" 1 npz it python ars.py --task "$task" --robot "$robot" --seed 1 --workers 1 \
-    --max-env-steps "$(budget "$steps")" --run-dir "$dir" $resume $(overwrite) "$@"
+    --max-env-steps "$(budget "$steps")" --run-dir "$dir" --resume "$@"
 }
 stage1() { stage1_as "${1}_${2}" "$@"; }  # stage1 TASK ROBOT STEPS [extra flags]
 
@@ -128,17 +134,17 @@ if want stage1; then
   # policy class, paper Fig. 6: linear vs MLP on jump in place, springs. The same search (seed and
   # selection of the linear run) over a 64-tanh hidden layer, 0.6 M steps, ~7 min
   mlp_dir="$RUN/jump_in_place_springs/stage1_mlp"
-  if [ ! -f "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv" ] || [ "$SMOKE" = "1" ]; then
+  if motion jump_in_place_springs && [ ! -f "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv" ]; then
     free_slot
     cmd=(python ars.py --task jump_in_place --robot springs --policy mlp --seed 3 --workers 1
          --max-env-steps "$(budget 600000)" --n-directions 16 --n-top 8 --select-episodes 16
-         --run-dir "$mlp_dir" $(overwrite))
+         --run-dir "$mlp_dir" --resume)
     mkdir -p "$RUN/jump_in_place_springs"
     echo "+ ${cmd[*]} > $mlp_dir.log &"
     (
       "${cmd[@]}" > "$mlp_dir.log" 2>&1 || { echo "! the MLP run failed, see $mlp_dir.log"; exit 1; }
       mkdir -p "$RESULTS_DIR/jump_in_place_springs"
-      cp "$mlp_dir/progress.csv" "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv"
+      copy "$mlp_dir/progress.csv" "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv"
       echo "  the MLP run: $(grep '^it' "$mlp_dir.log" | tail -n 1)"
     ) &
   fi
@@ -155,13 +161,13 @@ fi
 stage2_as() {
   local name=$1 task=$2 robot=$3 fine=$4; shift 4
   local dir="$RUN/$name/stage2"
-  if [ -f "$RESULTS_DIR/$name/stage2.pt" ] && [ "$SMOKE" != "1" ]; then
+  motion "$name" || return 0
+  if [ -f "$RESULTS_DIR/$name/stage2.pt" ]; then
     echo "= $RESULTS_DIR/$name/stage2.pt exists, skipping"; return; fi
   free_slot
-  local resume=""; if [ -f "$dir/checkpoint.pt" ] && [ "$SMOKE" != "1" ]; then resume="--resume"; fi
   start_run "$name" 2 pt upd python ppo.py --task "$task" --robot "$robot" --init "$RESULTS_DIR/$name/stage1.npz" \
     --seed 1 --workers 1 --imitation-steps "$(budget 1000000 4096)" --finetune-steps "$(budget "$fine" 4096)" \
-    --run-dir "$dir" $resume $(overwrite) "$@"
+    --run-dir "$dir" --resume "$@"
 }
 
 s2="--bc-steps $(budget 100000 400) --bc-noise 0.05 --log-std-init -2.5"

@@ -13,6 +13,7 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 
+import common
 import go1_env
 import rewards
 from go1_env import HOME_Q, JOINT_NAMES, OBS_DIM, Go1Env
@@ -190,6 +191,8 @@ def test_termination_on_back():
     assert terminated and not truncated
     assert info["reason"]
     assert info["metrics"]["success"] is False
+    env.reset()  # a new episode is not terminated, whatever the last one did
+    assert env.terminated is False and env.episode_metrics()["steps"] == 0
     env.close()
 
 
@@ -207,14 +210,19 @@ def test_termination_on_tilt_but_not_for_backflip():
         env.close()
 
 
-def test_time_limit_is_truncation():
-    env = Go1Env("jump_in_place", obs_noise=False)
+@pytest.mark.parametrize("task", ["jump_in_place", "jump_forward", "pronk"])
+def test_time_limit_is_truncation_and_standing_is_no_jump(task):
+    env = Go1Env(task, obs_noise=False)
     env.reset()
+    assert env.episode_metrics()["success"] is (task == "pronk")  # nothing has happened yet
     for k in range(env.max_steps):
         obs, r, terminated, truncated, info = env.step(env.home_action)
         assert not terminated
-    assert truncated and info["reason"] == "time limit" and info["metrics"]["success"] is True
-    assert env.max_steps == 300
+    assert truncated and info["reason"] == "time limit" and env.max_steps == (600 if task == "pronk" else 300)
+    m = info["metrics"]
+    assert m["jumps"] == 0 and m["max_height"] < 0.35
+    # standing still for the whole episode is no jump, so no success; the pronk keeps its own rule
+    assert m["success"] is (task == "pronk")
     env.close()
 
 
@@ -467,16 +475,6 @@ def test_ars_end_to_end_and_resume(tmp_path):
     # an existing run folder is not overwritten
     again = run_script(*_ars_args(a))
     assert again.returncode == 2 and "exists" in again.stderr and "Traceback" not in again.stderr
-    # resume from a copy of the checkpoint after iteration 1 gives the same iteration 2
-    b = tmp_path / "b"
-    assert run_script(*_ars_args(b, "--max-env-steps", "1", "--workers", "1")).returncode == 0
-    res = run_script(*_ars_args(b, "--max-env-steps", "1201", "--workers", "1", "--resume"))
-    assert res.returncode == 0, res.stderr
-    rows_b = _progress(b)
-    keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return"]
-    assert [[r[k] for k in keys] for r in rows_b] == [[r[k] for k in keys] for r in rows]
-    ca, cb = np.load(a / "checkpoint.npz"), np.load(b / "checkpoint.npz")
-    assert np.array_equal(ca["theta"], cb["theta"]) and np.array_equal(ca["norm_mean"], cb["norm_mean"])
 
 
 @pytest.mark.parametrize("flags, message", [
@@ -528,37 +526,22 @@ def test_policy_file_checks_task_and_robot(tmp_path):
 def _stage1_file(path, task="jump_in_place", robot="springs"):
     params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.array([0, -0.5, 0.5, 0, -0.5, 0.5]),
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
-    go1_env.save_stage1(str(path), params, task, robot, {})
+    go1_env.save_stage1(str(path), params, task, robot, {"spring_params": go1_env.robot_config(robot, SpringParams())})
     return str(path)
 
 
-def test_gae_against_definition():
+@pytest.mark.parametrize("last", [0.0, 0.7])  # terminated: no bootstrap; truncated: V(s_T)
+def test_gae_against_definition(last):
     import ppo
     rng = np.random.default_rng(0)
     T, gamma, lam = 12, 0.9, 0.8
     r, v = rng.normal(size=T), rng.normal(size=T)
-    term = np.zeros(T, bool)
-    trunc = np.zeros(T, bool)
-    term[4], trunc[8] = True, True
-    tv = np.zeros(T)
-    tv[8] = 0.7
-    last = 0.3
-    adv, ret = ppo.gae(r, v, term, trunc, tv, last, gamma, lam)
-    # slow reference: A_t = sum_l (gamma lam)^l delta_{t+l} inside the episode
-    def next_value(t):
-        if term[t]:
-            return 0.0
-        if trunc[t]:
-            return tv[t]
-        return v[t + 1] if t + 1 < T else last
-    delta = [r[t] + gamma * next_value(t) - v[t] for t in range(T)]
+    adv, ret = ppo.gae(r, v, last, gamma, lam)
+    # slow reference: A_t = sum_l (gamma lam)^l delta_{t+l} to the episode's end
+    nxt = np.append(v[1:], last)
+    delta = r + gamma * nxt - v
     for t in range(T):
-        ref, k = 0.0, t
-        while True:
-            ref += (gamma * lam) ** (k - t) * delta[k]
-            if term[k] or trunc[k] or k == T - 1:
-                break
-            k += 1
+        ref = sum((gamma * lam) ** (k - t) * delta[k] for k in range(t, T))
         assert adv[t] == pytest.approx(ref)
     assert ret == pytest.approx(adv + v)
 
@@ -601,22 +584,23 @@ def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
     import ppo
     params, _ = go1_env.load_stage1(_stage1_file(tmp_path / "s1.npz", task="jump_forward"))
     cfg = dataclasses.asdict(ppo.Config(task="jump_forward", critic_privileged=True, obs_noise=False))
-    worker = ppo.RolloutWorker(0, cfg, params)
+    cfg["spring_params"] = dataclasses.asdict(SpringParams())
+    worker = ppo.RolloutWorker(cfg, params)
     model = ppo.ActorCritic(critic_extra=ppo.PRIVILEGED)
     assert model.critic[0].in_features == go1_env.OBS_DIM_FLIGHT + 3
     dim = go1_env.OBS_DIM_FLIGHT
-    out = worker.collect(40, ppo.numpy_weights(model.actor), ppo.numpy_weights(model.critic),
-                         np.full(6, -2.0), np.zeros(dim), np.ones(dim), "finetune")
+    out = worker.episode((ppo.numpy_weights(model.actor), ppo.numpy_weights(model.critic), np.full(6, -2.0),
+                          np.zeros(dim), np.ones(dim), "finetune", 7))
     c = out["critic_in"]
-    assert c.shape == (40, dim + 3)
+    T = len(out["rewards"])
+    assert c.shape == (T, dim + 3) and T > 10
     assert np.array_equal(c[:, :dim], out["obs"])
     assert c[0, dim] == 0.0 and c[0, dim + 2] == 0.0  # the episode's first state: no travel, t = 0
     assert c[10, dim + 2] == pytest.approx(10 / worker.env.max_steps)
-    assert c[-1, dim] == pytest.approx(worker.info["pos"][0] - worker.env.x0, abs=0.05)
-    plain = ppo.RolloutWorker(0, dict(cfg, critic_privileged=False), params)
-    assert plain.critic_input(np.zeros(dim), worker.info).shape == (dim,)
-    worker.env.close()
-    plain.env.close()
+    plain = ppo.RolloutWorker(dict(cfg, critic_privileged=False), params)
+    assert plain.critic_input(np.zeros(dim), {"pos": (0, 0, 0)}).shape == (dim,)
+    worker.close()
+    plain.close()
 
 
 def test_ppo_end_to_end(tmp_path):
@@ -634,13 +618,6 @@ def test_ppo_end_to_end(tmp_path):
     report = json.load(open(tmp_path / "e.json"))
     assert report["stage"] == 2 and report["task"] == "jump_in_place"
     assert len(report["episodes"][0]["trajectory"]) > 10
-    # resume continues from the checkpoint
-    res = run_script("ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "512",
-                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "2",
-                     "--run-dir", str(run), "--resume")
-    assert res.returncode == 0, res.stderr
-    rows = list(csv.DictReader(open(run / "progress.csv")))
-    assert [r["update"] for r in rows] == ["1", "2", "3"]
 
 
 def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
@@ -656,7 +633,7 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
     assert out.returncode == 0, out.stderr
     rows = list(csv.DictReader(open(run / "progress.csv")))
     scores = [float(r["select_return"]) for r in rows]
-    assert len(scores) == 4
+    assert len(scores) >= 3
     best = int(np.argmax(scores))
     assert best < len(scores) - 1  # the case in question: a later update scored lower (lr 0.01)
     meta = ppo.load_policy(str(run / "policy.pt"))[3]["config"]
@@ -664,7 +641,7 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
     # scoring that network again gives its score: the file holds the scored weights and normaliser
     layers, mean, std, _ = ppo.load_policy(str(run / "policy.pt"))
     env = Go1Env("jump_in_place", obs_noise=True, flight_flag=True, reward_stage=2)
-    seed = int(np.random.SeedSequence([1 + 30_000]).generate_state(1)[0])
+    seed = common.train_seed(1, "ppo_select", 0)
     total = go1_env.run_episode(env, ppo.Stage2Runner(layers, mean, std), seed=seed)[0]
     env.close()
     assert total == pytest.approx(scores[best], rel=1e-5)
@@ -709,7 +686,8 @@ def test_ppo_freeze_norm_keeps_the_clones_normaliser(tmp_path, freeze):
                      *(["--freeze-norm"] if freeze else []))
     assert out.returncode == 0, out.stderr
     ck = torch.load(run / "checkpoint.pt", weights_only=True)
-    assert ck["norm_n"] == (400 if freeze else 400 + 512)
+    cloned = int(re.search(r"round 1/1: (\d+) steps", out.stdout).group(1))  # whole episodes, >= 400
+    assert cloned >= 400 and ck["norm_n"] == cloned + (0 if freeze else ck["env_steps"])
     mean = ppo.load_policy(str(run / "policy.pt"))[1]
     assert np.allclose(mean, ck["norm_mean"].numpy())
 
@@ -848,24 +826,26 @@ def test_ars_same_seed_same_curve_any_worker_count(tmp_path):
     assert [[r[k] for k in keys] for r in rows1] == [[r[k] for k in keys] for r in rows2]
 
 
-def test_ppo_same_seed_same_first_updates(tmp_path):
+def test_ppo_same_seed_same_run_any_worker_count(tmp_path):
+    # a rollout is whole episodes in the order of their seeds, however many workers run them
     import csv
     init = _stage1_file(tmp_path / "s1.npz")
     flags = ["ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "256", "--rollout-steps",
-             "256", "--minibatch", "64", "--epochs", "2", "--workers", "1"]
-    for name in ("a", "b"):
-        out = run_script(*flags, "--run-dir", str(tmp_path / name))
+             "256", "--minibatch", "64", "--epochs", "2", "--bc-steps", "300", "--bc-rounds", "2"]
+    for name in ("1", "2", "3"):
+        out = run_script(*flags, "--workers", name, "--run-dir", str(tmp_path / name))
         assert out.returncode == 0, out.stderr
     keys = ["update", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "policy_std"]
-    ra = list(csv.DictReader(open(tmp_path / "a" / "progress.csv")))
-    rb = list(csv.DictReader(open(tmp_path / "b" / "progress.csv")))
-    assert [[r[k] for k in keys] for r in ra] == [[r[k] for k in keys] for r in rb]
+    rows = [[[r[k] for k in keys] for r in csv.DictReader(open(tmp_path / n / "progress.csv"))] for n in "123"]
+    assert len(rows[0]) == 2 and rows[0] == rows[1] == rows[2]
 
 
 def test_failing_or_dead_worker_stops_the_run():
     import signal
     import time as _time
-    pool = ars.WorkerPool(2, "jump_in_place", True, False)
+    import functools
+    make = functools.partial(ars.make_env, ars.Config(obs_noise=False))
+    pool = common.WorkerPool(2, make, ars.rollout)
     try:
         bad = {"kind": "linear", "W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
                "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
@@ -873,7 +853,7 @@ def test_failing_or_dead_worker_stops_the_run():
             pool.run([(bad, 0)])
     finally:
         pool.close()
-    pool = ars.WorkerPool(2, "jump_in_place", True, False)
+    pool = common.WorkerPool(2, make, ars.rollout)
     try:
         os.kill(pool.procs[1].pid, signal.SIGKILL)
         good = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
@@ -1036,10 +1016,7 @@ def test_backflip_success_needs_a_full_turn():
     info = go1_env.run_episode(env, _Hold(env.home_action), seed=0)[1]
     assert info["reason"] == "time limit" and env.upright() > 0.95  # truncated, not terminated
     assert info["metrics"]["success"] is False
-    jump = Go1Env("jump_in_place", obs_noise=False)
-    assert go1_env.run_episode(jump, _Hold(jump.home_action))[1]["metrics"]["success"] is True
     env.close()
-    jump.close()
 
 
 class _Hold:
@@ -1073,7 +1050,8 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
     c = dict(rewards.STAGE2["jump_forward"], d_until_landing=rule != "table_v")
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
     import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
-    _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    springs = meta["robot"] == "springs"
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
                  d_flight=rule == "flight")
     paid_before, paid_after, moved_after = [], [], []
@@ -1125,7 +1103,8 @@ def test_env_pays_the_changed_stage1_reward():
     # under h_f = 0.6, d_f = 2.0: the motion is the same, and each end reward is Eq. r_end-jf plus
     # the bonus with its own constants
     import evaluate
-    _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    springs = meta["robot"] == "springs"
     paid, motion = {}, {}
     for reward in ("", "h_max=0.6,d_max=2.0"):
         env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward=reward)
@@ -1148,7 +1127,8 @@ def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_u
     c = dict(rewards.STAGE2["jump_in_place"], h_min=0.2)
     monkeypatch.setitem(rewards.STAGE2, "jump_in_place", c)
     import evaluate  # the committed rigid stage-1 jump drives: one jump, then it stands
-    _, _, springs, make = evaluate.load_policy(os.path.join(HERE, "results/jump_in_place_rigid/stage1.npz"))
+    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_in_place_rigid/stage1.npz"))
+    springs = meta["robot"] == "springs"
     env = Go1Env("jump_in_place", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
                  h_until_landing=h_until_landing)
     before, after = [], []
@@ -1284,36 +1264,6 @@ def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
     assert 2 == len(rows["512"]) < len(rows["1024"]) and rows["1024"][:2] == rows["512"]
 
 
-def test_ppo_sigkill_then_resume(tmp_path):
-    import csv
-    import signal
-    import time as _time
-    init = _stage1_file(tmp_path / "s1.npz")
-    run = tmp_path / "run"
-    flags = ["ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "1280", "--rollout-steps",
-             "256", "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
-    proc = subprocess.Popen([PY, *flags], cwd=HERE, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    deadline = _time.time() + 120
-    while _time.time() < deadline:
-        rows = list(csv.DictReader(open(run / "progress.csv"))) if (run / "progress.csv").exists() else []
-        if len(rows) >= 2:
-            break
-        _time.sleep(0.05)
-    os.killpg(proc.pid, signal.SIGKILL)
-    proc.wait()
-    import torch
-    done = int(torch.load(run / "checkpoint.pt", weights_only=True)["update"])
-    assert 2 <= done < 6, "the run ended before it could be killed"
-    out = run_script(*flags, "--resume")
-    assert out.returncode == 0, out.stderr
-    rows = list(csv.DictReader(open(run / "progress.csv")))
-    assert [int(r["update"]) for r in rows] == list(range(1, 7))  # nothing lost, nothing repeated
-    assert [r["phase"] for r in rows] == ["imitation"] + ["finetune"] * 5
-    existing = run_script(*flags)
-    assert existing.returncode == 2 and "exists" in existing.stderr and "Traceback" not in existing.stderr
-
-
 def test_ppo_non_finite_learning_stops_and_keeps_checkpoint(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
@@ -1325,20 +1275,259 @@ def test_ppo_non_finite_learning_stops_and_keeps_checkpoint(tmp_path):
     assert not (run / "policy.pt").exists() and not (run / "checkpoint.pt").exists()
 
 
-def test_ppo_dead_worker_stops_the_run(tmp_path):
-    import signal
-    import time as _time
-    import ppo
-    cfg = dict(vars(ppo.Config()), init=_stage1_file(tmp_path / "s1.npz"))
-    params, _ = go1_env.load_stage1(cfg["init"])
-    pool = ppo.WorkerPool(2, cfg, params)
+def test_worker_pool_results_in_job_order_and_the_shortest_enough_prefix():
+    class Sleeper:  # a stand-in world: job k takes a moment that depends on k, answers k
+        def close(self):
+            pass
+
+    def work(env, k):
+        import time as _time
+        _time.sleep(0.01 * ((k * 7) % 3))
+        return k
+    pool = common.WorkerPool(3, lambda i: Sleeper(), work)
     try:
-        model = ppo.ActorCritic()
-        os.kill(pool.procs[0].pid, signal.SIGKILL)
-        t0 = _time.time()
-        with pytest.raises(RuntimeError, match="worker 0 died"):
-            pool.collect(64, ppo.numpy_weights(model.actor), ppo.numpy_weights(model.critic),
-                         np.zeros(6), np.zeros(16), np.ones(16), "imitation")
-        assert _time.time() - t0 < 30
+        assert pool.run(range(10)) == list(range(10))
+        import itertools
+        got = pool.run(itertools.count(), enough=lambda res: sum(res) >= 10)  # endless jobs
+        assert got == [0, 1, 2, 3, 4]
+        assert pool.run(range(3)) == [0, 1, 2]  # nothing of the last run is left in the pipes
     finally:
         pool.close()
+
+
+# --- seeds apart, exact resume, kills, full disks, policy files that keep their robot -------------------
+def test_training_and_selection_seeds_never_meet_evaluation_seeds():
+
+    evaluation = set(range(1000, 1020)) | set(range(5000, 5050))
+    sets = {}
+    for seed in (1, 2, 3):
+        sets["ars_train", seed] = {common.train_seed(seed, "ars_train", it, j) for it in range(300) for j in range(34)}
+        sets["ars_eval", seed] = {common.train_seed(seed, "ars_eval", it, e) for it in range(300) for e in range(2)}
+        sets["ars_select", seed] = set(ars.select_seeds(seed, 32))
+        sets["ppo_rollout", seed] = {common.train_seed(seed, "ppo_rollout", phase, u, j)
+                                     for phase, n in ((0, 16), (1, 600)) for u in range(n) for j in range(20)}
+        sets["ppo_select", seed] = {common.train_seed(seed, "ppo_select", e) for e in range(32)}
+    union, total = set(), 0
+    for key, seeds in sets.items():
+        assert min(seeds) >= 2 ** 63, key  # never a small integer, as evaluation seeds are
+        assert not seeds & evaluation, key
+        union |= seeds
+        total += len(seeds)
+    assert len(union) == total  # no two roles, and no two run seeds, share an episode
+
+
+def _checkpoint_update(run):
+    import torch
+    try:
+        return int(torch.load(run / "checkpoint.pt", weights_only=True)["update"])
+    except Exception:  # not written yet
+        return -1
+
+
+def _kill_when(proc, condition, timeout=120):
+    import signal
+    import time as _time
+    deadline = _time.time() + timeout
+    while not condition() and _time.time() < deadline and proc.poll() is None:
+        _time.sleep(0.002)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+
+
+def _same_stage2_files(a, b):
+    import csv
+    import torch
+    skip = ("wall_time", "learn_frac")
+    rows = [[{k: v for k, v in r.items() if k not in skip} for r in csv.DictReader(open(d / "progress.csv"))]
+            for d in (a, b)]
+    assert rows[0] == rows[1]
+    pa, pb = (torch.load(d / "policy.pt", weights_only=True) for d in (a, b))
+    for k in ("log_std", "obs_mean", "obs_std"):
+        assert torch.equal(pa[k], pb[k]), k
+    assert all(torch.equal(pa["actor"][k], pb["actor"][k]) for k in pa["actor"])
+    return rows[0]
+
+
+@pytest.mark.parametrize("kill_after", [1, 3])  # update 1 ends the imitation (the phase switch); 3 is ordinary
+def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path, kill_after):
+    init = _stage1_file(tmp_path / "s1.npz")
+    flags = ["ppo.py", "--init", init, "--imitation-steps", "2000", "--imitation-target", "10", "--finetune-steps",
+             "1024", "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
+             "--select-every", "2", "--select-episodes", "1"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
+    for attempt in range(3):  # a very slow machine may run past the update before the kill lands
+        proc = subprocess.Popen([PY, *flags, "--run-dir", str(cut), "--overwrite"], cwd=HERE,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        _kill_when(proc, lambda: _checkpoint_update(cut) >= kill_after)
+        if _checkpoint_update(cut) == kill_after:
+            break
+    assert _checkpoint_update(cut) == kill_after
+    out = run_script(*flags, "--run-dir", str(cut), "--resume")
+    assert out.returncode == 0, out.stderr
+    assert f"resuming {cut} at update {kill_after}" in out.stdout
+    rows = _same_stage2_files(whole, cut)
+    assert [r["phase"] for r in rows] == ["imitation"] + ["finetune"] * (len(rows) - 1) and len(rows) >= 4
+    # a resume with other settings is refused, in one line that names the first difference
+    out = run_script(*flags, "--run-dir", str(cut), "--resume", "--lr", "1e-3")
+    assert out.returncode == 2 and "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
+    assert "has lr=0.0002, not 0.001" in out.stderr
+    assert json.load(open(cut / "config.json"))["lr"] == 2e-4  # and the saved settings stay
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path):
+    init = _stage1_file(tmp_path / "s1.npz")
+    flags = ["ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "512", "--rollout-steps", "256",
+             "--minibatch", "64", "--epochs", "1", "--workers", "1", "--bc-steps", "600", "--bc-rounds", "2"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
+    proc = subprocess.Popen([PY, *flags, "--run-dir", str(cut)], cwd=HERE, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    _kill_when(proc, lambda: (cut / "config.json").exists())  # killed in the behaviour cloning
+    assert not (cut / "checkpoint.pt").exists()
+    out = run_script(*flags, "--run-dir", str(cut), "--resume")
+    assert out.returncode == 0, out.stderr
+    assert "no checkpoint yet: starting from the beginning" in out.stdout
+    _same_stage2_files(whole, cut)
+    # ARS, killed in its first iteration, likewise
+    a, b = tmp_path / "ars_whole", tmp_path / "ars_cut"
+    assert run_script(*_ars_args(a, "--max-env-steps", "1201", "--workers", "1")).returncode == 0
+    b.mkdir()
+    common.write_json(str(b / "config.json"), json.load(open(a / "config.json")) | {"run_dir": str(b)})
+    out = run_script(*_ars_args(b, "--max-env-steps", "1201", "--workers", "1", "--resume"))
+    assert out.returncode == 0, out.stderr
+    ca, cb = np.load(a / "checkpoint.npz"), np.load(b / "checkpoint.npz")
+    assert np.array_equal(ca["theta"], cb["theta"]) and np.array_equal(ca["norm_m2"], cb["norm_m2"])
+
+
+def test_write_file_failure_is_one_line_and_leaves_the_old_file(tmp_path):
+    import errno
+    path = str(tmp_path / "checkpoint.npz")
+    common.write_file(path, lambda f: f.write(b"old"))
+
+    def full_disk(f):
+        f.write(b"half of the new")
+        raise OSError(errno.ENOSPC, "No space left on device")
+    with pytest.raises(RuntimeError) as e:
+        common.write_file(path, full_disk)
+    assert str(e.value) == f"no space left on device while writing {path}; the last checkpoint is intact"
+    assert open(path, "rb").read() == b"old" and os.listdir(tmp_path) == ["checkpoint.npz"]
+
+
+@pytest.mark.parametrize("learner", ["ars", "ppo", "evaluate"])
+def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path, monkeypatch, capsys, learner):
+    import errno
+    import torch
+    import evaluate
+    import ppo
+    run = tmp_path / "run"
+
+    def full(f, name):  # the second write of the file fails half way
+        if getattr(f, "name", "").endswith(name + ".tmp") and os.path.exists(run / name):
+            f.write(b"half")
+            raise OSError(errno.ENOSPC, "No space left on device")
+    init = _stage1_file(tmp_path / "s1.npz")
+    if learner == "ars":
+        name, real = "checkpoint.npz", np.savez
+        monkeypatch.setattr(np, "savez", lambda f, *a, **kw: full(f, name) or real(f, *a, **kw))
+        main, argv = ars.main, _ars_args(run, "--max-env-steps", "4000", "--workers", "1", "--select-every", "1",
+                                         "--select-episodes", "1")[1:]
+    elif learner == "ppo":
+        name, real = "checkpoint.pt", torch.save
+        monkeypatch.setattr(torch, "save", lambda obj, f, *a, **kw: full(f, name) or real(obj, f, *a, **kw))
+        main = ppo.main
+        argv = ["--init", init, "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps", "256",
+                "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
+    else:
+        run.mkdir()
+        (run / "e.json").write_text("{}")
+
+        def dumps(*a, **kw):
+            raise OSError(errno.ENOSPC, "No space left on device")
+        monkeypatch.setattr(evaluate.json, "dumps", dumps)
+        main, name = evaluate.main, "e.json"
+        argv = [init, "--episodes", "1", "--json", str(run / "e.json")]
+    with pytest.raises(SystemExit) as e:
+        main(argv)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert e.value.code == 2 and len(err) == 1, err
+    assert err[0].endswith(f"no space left on device while writing {run / name}"
+                           + ("" if learner == "evaluate" else "; the last checkpoint is intact"))
+    assert not [f for f in os.listdir(run) if "tmp" in f]
+    monkeypatch.undo()
+    if learner == "ars":
+        assert int(np.load(run / name)["iteration"]) == 1
+        assert go1_env.load_stage1(str(run / "policy.npz"))[0]["W"].shape == (6, OBS_DIM)
+        ars.main(argv + ["--resume"])  # space freed: the run continues
+        assert int(np.load(run / name)["iteration"]) >= 3
+    elif learner == "ppo":
+        assert _checkpoint_update(run) == 1
+        ppo.main(argv + ["--resume"])
+        assert _checkpoint_update(run) >= 3
+    else:
+        assert (run / "e.json").read_text() == "{}"
+
+
+def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
+    # the course's spring exercise changes springs.py's defaults: a file keeps the robot it was trained on
+    import dataclasses
+    import evaluate
+    path = os.path.join(HERE, "results/jump_in_place_springs/stage1.npz")
+    committed = json.load(open(os.path.join(HERE, "results/jump_in_place_springs/eval_stage1.json")))["episodes"][0]
+
+    @dataclasses.dataclass
+    class Stiffer(SpringParams):
+        k_calf: float = 45.0
+    monkeypatch.setattr(go1_env, "SpringParams", Stiffer)
+    rep = evaluate.evaluate(path, episodes=1, seed=1000)
+    assert rep["episodes"][0]["max_height"] == committed["max_height"] and rep["episodes"][0]["success"]
+    assert rep["spring_params"] == dataclasses.asdict(SpringParams()) | {"k_calf": SpringParams().k_calf}
+    assert capsys.readouterr().err == ""
+    # a spring flag that differs from the file's: evaluated on that robot, with a note naming it
+    rep = evaluate.evaluate(path, episodes=1, seed=1000, springs={"k_calf": 45.0})
+    assert rep["episodes"][0]["max_height"] != committed["max_height"] and rep["spring_params"]["k_calf"] == 45.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "k_calf=45 (trained with 30)" in err[0]
+    # a file from before the springs were recorded: springs.py's defaults now, with a note
+    params, meta = go1_env.load_stage1(path)
+    del meta["config"]["spring_params"]
+    old = str(tmp_path / "old.npz")
+    go1_env.save_stage1(old, params, meta["task"], meta["robot"], meta["config"])
+    rep = evaluate.evaluate(old, episodes=1, seed=1000)
+    assert rep["spring_params"]["k_calf"] == 45.0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "does not record its springs" in err[0]
+    # the rigid robot has no springs to set
+    with pytest.raises(ValueError, match="need --robot springs"):
+        evaluate.evaluate(os.path.join(HERE, "results/jump_in_place_rigid/stage1.npz"), 1, springs={"k_calf": 30.0})
+
+
+def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
+    # run_all.sh started again with the same RUN continues every unfinished run: killed in stage 1's
+    # first iteration, right as its run ends, in stage 2's behaviour cloning and right as it ends
+    import csv
+    import torch
+    env = dict(os.environ, SMOKE="1", STAGES="stage1 stage2", MOTIONS="jump_in_place_springs")
+
+    def chain(run):
+        return subprocess.Popen(["bash", "run_all.sh"], cwd=HERE, env=dict(env, RUN=str(run)),
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    assert chain(tmp_path / "whole").wait(timeout=300) == 0
+    m = tmp_path / "cut" / "jump_in_place_springs"
+
+    def log_says_done(name):
+        return lambda: (m / name).exists() and "done:" in (m / name).read_text()
+    for point in (lambda: (m / "stage1" / "config.json").exists(), log_says_done("stage1.log"),
+                  lambda: (m / "stage2" / "config.json").exists(), log_says_done("stage2.log")):
+        _kill_when(chain(tmp_path / "cut"), point, timeout=300)
+    assert chain(tmp_path / "cut").wait(timeout=300) == 0
+    a, b = (tmp_path / run / "results" / "jump_in_place_springs" for run in ("whole", "cut"))
+    pa, pb = go1_env.load_stage1(str(a / "stage1.npz"))[0], go1_env.load_stage1(str(b / "stage1.npz"))[0]
+    assert all(np.array_equal(pa[k], pb[k]) for k in ("W", "b", "obs_mean", "obs_std"))
+    ta, tb = (torch.load(d / "stage2.pt", weights_only=True) for d in (a, b))
+    assert all(torch.equal(ta[k], tb[k]) for k in ("log_std", "obs_mean", "obs_std"))
+    assert all(torch.equal(ta["actor"][k], tb["actor"][k]) for k in ta["actor"])
+    for f in ("stage1_progress.csv", "stage2_progress.csv"):
+        rows = [[{k: v for k, v in r.items() if k not in ("wall_time", "learn_frac")} for r in csv.DictReader(open(d / f))]
+                for d in (a, b)]
+        assert rows[0] == rows[1] and rows[0], f
