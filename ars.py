@@ -247,8 +247,8 @@ def train(cfg):
     cfg = go1_env.with_springs(cfg)
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_{cfg.policy}_seed{cfg.seed}")
     n_workers = cfg.workers or os.cpu_count() or 1
-    config = asdict(cfg) | {"run_dir": run_dir, "stage": 1,
-                            "spring_params": go1_env.robot_config(cfg.robot, go1_env.spring_params(asdict(cfg)))}
+    config = common.run_config(cfg, run_dir=run_dir, stage=1,
+                               spring_params=go1_env.robot_config(cfg.robot, go1_env.spring_params(asdict(cfg))))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
     rng = np.random.default_rng(cfg.seed)
     theta = initial_theta(cfg.policy, rng)
@@ -337,6 +337,7 @@ def train(cfg):
 
 
 def main(argv=None):
+    common.stop_on_term()
     try:
         cfg = parse_args(argv)
         train(cfg)

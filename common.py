@@ -8,9 +8,10 @@ import errno
 import json
 import multiprocessing as mp
 import os
+import signal
 import sys
 import traceback
-from dataclasses import fields
+from dataclasses import asdict, fields
 from multiprocessing.connection import wait
 
 import numpy as np
@@ -36,10 +37,12 @@ def write_file(path, write, kept="the last checkpoint is intact"):
         with open(tmp, "wb") as f:
             write(f)
         os.replace(tmp, path)
-    except OSError as e:
+    except BaseException as e:  # a full disk, or a Ctrl-C half way: no temporary file stays behind
         with contextlib.suppress(OSError):
             os.remove(tmp)
-        raise write_error(e, path, kept) from None
+        if isinstance(e, OSError):
+            raise write_error(e, path, kept) from None
+        raise
 
 
 def write_error(e, path, kept="the last checkpoint is intact"):
@@ -81,6 +84,11 @@ def _csv_text(names, rows):
 
 # --- run folders ------------------------------------------------------------------------------------------
 NOT_SETTINGS = ("resume", "overwrite", "workers", "run_dir", "out")  # may change on --resume
+
+
+def run_config(cfg, **extra):
+    """What a run records of its config dataclass: its settings, without how it was started."""
+    return {k: v for k, v in asdict(cfg).items() if k not in ("resume", "overwrite", "workers", "out")} | extra
 RUN_FILES = ("config.json", "progress.csv", "checkpoint.npz", "checkpoint.pt", "policy.npz", "policy.pt")
 
 
@@ -122,6 +130,11 @@ def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
 
 
 # --- config <-> command line ------------------------------------------------------------------------------
+def stop_on_term():
+    """SIGTERM ends the script as Ctrl-C does: its `finally` blocks close the worker pool."""
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+
+
 def parse_config(config_class, argv, description):
     """Every field of the config dataclass is a flag; a None default takes a float."""
     parser = argparse.ArgumentParser(description=description)
@@ -135,7 +148,9 @@ def parse_config(config_class, argv, description):
 
 
 # --- the worker pool ----------------------------------------------------------------------------------------
-def _worker(index, conn, make_env, work):
+def _worker(index, conn, make_env, work, parent_ends=()):
+    for end in parent_ends:  # inherited by fork: closed, so that the parent's death reaches us as EOF
+        end.close()
     env = None
     try:
         env = make_env(index)
@@ -161,11 +176,13 @@ class WorkerPool:
     raises stops the run within seconds, with its index and error."""
 
     def __init__(self, n, make_env, work):
-        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        fork = sys.platform.startswith("linux")
+        ctx = mp.get_context("fork" if fork else "spawn")
         self.procs, self.conns = [], []
         for i in range(n):
             parent, child = ctx.Pipe()
-            p = ctx.Process(target=_worker, args=(i, child, make_env, work), daemon=True)
+            ends = self.conns + [parent] if fork else ()
+            p = ctx.Process(target=_worker, args=(i, child, make_env, work, ends), daemon=True)
             p.start()
             child.close()
             self.procs.append(p)

@@ -30,6 +30,7 @@ a run is the same for any number of workers, and --resume continues it exactly.
 """
 import copy
 import functools
+import io
 import itertools
 import json
 import math
@@ -361,7 +362,15 @@ def save_policy(path, model, norm, task, robot, config):
     obj = {"format": FORMAT, "task": task, "robot": robot, "stage": 2, "obs_dim": OBS_DIM_FLIGHT,
            "act_dim": ACT_DIM, "actor": model.actor.state_dict(), "log_std": model.log_std.detach().clone(),
            "obs_mean": torch.tensor(norm.mean), "obs_std": torch.tensor(norm.std), "config": json.dumps(config)}
-    common.write_file(path, lambda f: torch.save(obj, f))
+    common.write_file(path, torch_bytes(obj))
+
+
+def torch_bytes(obj):
+    """A writer of obj's torch serialisation: made in memory first, so that a full disk fails in
+    the file's write (an OSError that names the file), not inside torch."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return lambda f: f.write(buf.getvalue())
 
 
 def load_policy(path, task=None, robot=None):
@@ -492,14 +501,14 @@ def train(cfg):
         print(f"note: {note}", flush=True)
     cfg = go1_env.with_springs(cfg, springs)
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage2_seed{cfg.seed}")
-    config = asdict(cfg) | {"run_dir": run_dir, "stage": 2, "spring_params": go1_env.robot_config(cfg.robot, springs)}
+    config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(cfg.robot, springs))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
     n_workers = cfg.workers or os.cpu_count() or 1
     torch.manual_seed(cfg.seed)
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
-    update, env_steps, phase_steps, wall_offset = 0, 0, 0, 0.0
+    update, env_steps, phase_steps, finetune_updates, wall_offset = 0, 0, 0, 0, 0.0
     phase = "imitation" if cfg.imitation_steps > 0 else "finetune"
     best_score, best_update, select_env = -math.inf, 0, None
 
@@ -514,15 +523,17 @@ def train(cfg):
     def save_checkpoint():
         ck = {"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
               "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2), "update": update,
-              "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "wall_time": time.time() - t_start,
+              "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "finetune_updates": finetune_updates,
+              "wall_time": time.time() - t_start,
               "best_score": best_score, "best_update": best_update}
-        common.write_file(ckpt_path, lambda f: torch.save(ck, f))
+        common.write_file(ckpt_path, torch_bytes(ck))
     if resuming:
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
         model.load_state_dict(ck["model"])
         opt.load_state_dict(ck["optimizer"])
         norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"].numpy(), ck["norm_m2"].numpy()
         update, env_steps, phase_steps = int(ck["update"]), int(ck["env_steps"]), int(ck["phase_steps"])
+        finetune_updates = int(ck["finetune_updates"])
         phase, wall_offset = ck["phase"], float(ck["wall_time"])
         best_score, best_update = float(ck["best_score"]), int(ck["best_update"])
         print(f"resuming {run_dir} at update {update} ({phase}), {env_steps} env steps", flush=True)
@@ -616,8 +627,8 @@ def train(cfg):
             for k in ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus"):
                 row[k] = float(np.mean([e["terms"].get(k, 0.0) for e in eps]))
             selected = ""
+            finetune_updates += phase == "finetune"
             if cfg.select_every and phase == "finetune":
-                finetune_updates = math.ceil(phase_steps / N)
                 if finetune_updates % cfg.select_every == 0 or phase_steps >= cfg.finetune_steps:
                     row["select_return"] = select_score(selection_env(), model, norm, cfg.seed, cfg.select_episodes)
                     if row["select_return"] > best_score:
@@ -649,6 +660,7 @@ def train(cfg):
 
 
 def main(argv=None):
+    common.stop_on_term()
     try:
         train(parse_args(argv))
     except (ValueError, RuntimeError, PolicyFileError) as e:

@@ -58,8 +58,17 @@ wait_runs() {  # wait for the background runs; fail if any of them failed
   [ "$failed_runs" = 0 ] || { echo "a run failed (its log is named above)"; exit 1; }
 }
 trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
+trap 'exit 130' INT
+trap 'exit 143' TERM
+logged() {  # logged LOG CMD...: run CMD, its output in LOG; a TERM to this (background) shell stops CMD
+  local log=$1; shift
+  "$@" > "$log" 2>&1 &
+  local child=$!
+  trap 'kill $child 2>/dev/null; exit 143' TERM
+  wait $child
+}
 
-copy() { cp "$1" "$2.tmp" && mv "$2.tmp" "$2"; }  # a kill leaves no half-copied file
+copy() { cp "$1" "$2.tmp" && mv "$2.tmp" "$2" || { rm -f "$2.tmp"; return 1; }; }  # never half a file
 # Every run is started with --resume: it continues its run folder from the last checkpoint, or
 # starts from the beginning if the folder has none (killed before it, or new). So running the same
 # command again, with the same RUN, continues a killed chain wherever it was killed.
@@ -74,7 +83,7 @@ start_run() {
   echo "+ $* > $log &"
   (
     t0=$SECONDS
-    "$@" > "$log" 2>&1 || { echo "! $name: stage $n failed, see $log"; tail -n 3 "$log"; exit 1; }
+    logged "$log" "$@" || { echo "! $name: stage $n failed, see $log"; tail -n 3 "$log"; exit 1; }
     mkdir -p "$RESULTS_DIR/$name"
     copy "$dir/progress.csv" "$RESULTS_DIR/$name/stage${n}_progress.csv"
     copy "$dir/config.json" "$RESULTS_DIR/$name/stage${n}_config.json"
@@ -142,7 +151,7 @@ if want stage1; then
     mkdir -p "$RUN/jump_in_place_springs"
     echo "+ ${cmd[*]} > $mlp_dir.log &"
     (
-      "${cmd[@]}" > "$mlp_dir.log" 2>&1 || { echo "! the MLP run failed, see $mlp_dir.log"; exit 1; }
+      logged "$mlp_dir.log" "${cmd[@]}" || { echo "! the MLP run failed, see $mlp_dir.log"; exit 1; }
       mkdir -p "$RESULTS_DIR/jump_in_place_springs"
       copy "$mlp_dir/progress.csv" "$RESULTS_DIR/jump_in_place_springs/stage1_mlp_progress.csv"
       echo "  the MLP run: $(grep '^it' "$mlp_dir.log" | tail -n 1)"
@@ -246,7 +255,7 @@ in_slot() {  # in_slot LOG CMD...: run CMD in the background once a slot is free
   local log=$1; shift
   free_slot
   echo "+ $* > $log &"
-  ( "$@" > "$log" 2>&1 || { echo "! failed: $*"; tail -n 3 "$log"; exit 1; }; cat "$log" ) &
+  ( logged "$log" "$@" || { echo "! failed: $*"; tail -n 3 "$log"; exit 1; }; cat "$log" ) &
 }
 if want eval; then
   mkdir -p "$RUN/eval"

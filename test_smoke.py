@@ -1368,6 +1368,10 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path,
     assert f"resuming {cut} at update {kill_after}" in out.stdout
     rows = _same_stage2_files(whole, cut)
     assert [r["phase"] for r in rows] == ["imitation"] + ["finetune"] * (len(rows) - 1) and len(rows) >= 4
+    # --select-every 2 scores every second fine-tuning update, and the last
+    n = len(rows) - 1
+    assert [i for i, r in enumerate(rows[1:], 1) if r["select_return"]] == [k for k in range(1, n + 1)
+                                                                           if k % 2 == 0 or k == n]
     # a resume with other settings is refused, in one line that names the first difference
     out = run_script(*flags, "--run-dir", str(cut), "--resume", "--lr", "1e-3")
     assert out.returncode == 2 and "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
@@ -1417,36 +1421,45 @@ def test_write_file_failure_is_one_line_and_leaves_the_old_file(tmp_path):
 @pytest.mark.parametrize("learner", ["ars", "ppo", "evaluate"])
 def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path, monkeypatch, capsys, learner):
     import errno
-    import torch
     import evaluate
     import ppo
     run = tmp_path / "run"
 
-    def full(f, name):  # the second write of the file fails half way
-        if getattr(f, "name", "").endswith(name + ".tmp") and os.path.exists(run / name):
-            f.write(b"half")
+    class FullDisk:  # a file on a disk that fills up half way through the second write of `name`
+        def __init__(self, f):
+            self.f = f
+
+        def write(self, data):
+            self.f.write(data[:len(data) // 2])
             raise OSError(errno.ENOSPC, "No space left on device")
+
+        def __getattr__(self, attr):
+            return getattr(self.f, attr)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            self.f.close()
+
+    def disk_open(path, *a, **kw):
+        f = open(path, *a, **kw)
+        return FullDisk(f) if path.endswith(name + ".tmp") and os.path.exists(run / name) else f
     init = _stage1_file(tmp_path / "s1.npz")
     if learner == "ars":
-        name, real = "checkpoint.npz", np.savez
-        monkeypatch.setattr(np, "savez", lambda f, *a, **kw: full(f, name) or real(f, *a, **kw))
-        main, argv = ars.main, _ars_args(run, "--max-env-steps", "4000", "--workers", "1", "--select-every", "1",
-                                         "--select-episodes", "1")[1:]
+        name, main = "checkpoint.npz", ars.main
+        argv = _ars_args(run, "--max-env-steps", "4000", "--workers", "1", "--select-every", "1",
+                         "--select-episodes", "1")[1:]
     elif learner == "ppo":
-        name, real = "checkpoint.pt", torch.save
-        monkeypatch.setattr(torch, "save", lambda obj, f, *a, **kw: full(f, name) or real(obj, f, *a, **kw))
-        main = ppo.main
+        name, main = "checkpoint.pt", ppo.main
         argv = ["--init", init, "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps", "256",
                 "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
     else:
         run.mkdir()
         (run / "e.json").write_text("{}")
-
-        def dumps(*a, **kw):
-            raise OSError(errno.ENOSPC, "No space left on device")
-        monkeypatch.setattr(evaluate.json, "dumps", dumps)
-        main, name = evaluate.main, "e.json"
+        name, main = "e.json", evaluate.main
         argv = [init, "--episodes", "1", "--json", str(run / "e.json")]
+    monkeypatch.setattr(common, "open", disk_open, raising=False)
     with pytest.raises(SystemExit) as e:
         main(argv)
     err = capsys.readouterr().err.strip().splitlines()
