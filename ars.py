@@ -31,7 +31,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
@@ -41,23 +41,42 @@ import rewards
 from go1_env import OBS_DIM, ACT_DIM, Go1Env, Stage1Controller, check_task
 
 
+# --- the recipe: one entry per task, the same for both robots and every seed --------------------
+# A setting left at None on the command line comes from the task's entry (as rl-zoo keeps one
+# hyperparameter entry per environment). Not in the paper: the reference's quick search (16
+# directions, top 8: more sample-efficient here than 40 / 30), the best scored iterate kept, and
+# `restarts` short searches of restart_frac of the budget each, the best-scored one continued to
+# the budget: one search's outcome depends much on its seed (jump forward with springs: 0.19 m to
+# 0.86 m over seeds), and its score after 0.3 M steps already ranks the seeds as after 1.2 M.
+SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
+              restarts=3, restart_frac=0.15)
+RECIPES = {
+    "jump_in_place": SEARCH | dict(max_env_steps=1_800_000),
+    "jump_forward": SEARCH | dict(max_env_steps=1_800_000),
+    "pronk": SEARCH | dict(max_env_steps=2_400_000),
+    "backflip": SEARCH | dict(max_env_steps=1_800_000),
+}
+
+
 @dataclass
 class Config:
-    """ARS stage-1 settings; every field is a command-line flag."""
+    """ARS stage-1 settings; every field is a command-line flag (None: the task's recipe)."""
 
     task: str = "jump_in_place"  # jump_in_place | jump_forward | pronk | backflip
     robot: str = "springs"  # springs | rigid
     policy: str = "linear"  # linear (the paper) | mlp (one hidden layer of 64 tanh units, Fig. 6)
     seed: int = 1  # seeds directions, initial weights and every episode's observation noise
-    n_directions: int = 40  # N: random directions per iteration (reference sec. 7)
-    n_top: int = 30  # b: best directions used in the update
-    step_size: float = 0.03  # alpha
-    delta_std: float = 0.025  # nu: exploration noise std
-    max_env_steps: int = 5_000_000  # training budget in environment (policy) steps
+    n_directions: int = None  # N: random directions per iteration
+    n_top: int = None  # b: best directions used in the update
+    step_size: float = None  # alpha
+    delta_std: float = None  # nu: exploration noise std
+    max_env_steps: int = None  # training budget in environment (policy) steps, restarts included
+    restarts: int = None  # short searches from their own seeds; the best-scored one is continued
+    restart_frac: float = None  # each restart's share of the budget
     workers: int = 0  # rollout processes; 0 = number of cores
     eval_episodes: int = 2  # episodes of the unperturbed policy per iteration (logged only)
-    select_every: int = 10  # every this many iterations, score the policy on select_episodes ...
-    select_episodes: int = 8  # ... fixed-seed episodes; policy.npz keeps the best scored so far
+    select_every: int = None  # every this many iterations, score the policy on select_episodes ...
+    select_episodes: int = None  # ... fixed-seed episodes; policy.npz keeps the best scored so far
     obs_noise: bool = True  # white observation noise (reference sec. 3), training and evaluation
     randomize: bool = False  # domain randomisation (Table II) in every episode, training and scoring
     rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
@@ -74,6 +93,12 @@ class Config:
 
 ROBOTS = ("springs", "rigid")
 MLP_HIDDEN = 64
+
+
+def with_recipe(cfg):
+    """The config with every None setting taken from its task's recipe."""
+    check_task(cfg.task)
+    return replace(cfg, **{k: v for k, v in RECIPES[cfg.task].items() if getattr(cfg, k) is None})
 
 
 def validate(cfg):
@@ -93,6 +118,8 @@ def validate(cfg):
         raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
     if cfg.eval_episodes < 0:
         raise ValueError(f"--eval-episodes must be zero or positive, got {cfg.eval_episodes}")
+    if cfg.restarts < 1 or not 0.0 < cfg.restart_frac * cfg.restarts <= 1.0:
+        raise ValueError("--restarts must be at least 1 and --restart-frac such that the restarts fit the budget")
     if cfg.select_every <= 0 or cfg.select_episodes <= 0:
         raise ValueError("--select-every and --select-episodes must be positive")
     if cfg.n_top > cfg.n_directions:
@@ -215,15 +242,8 @@ def make_env(cfg, index):
 
 
 # --- files --------------------------------------------------------------------------------------------
-PROGRESS_FIELDS = ["iteration", "env_steps", "wall_time", "mean_return", "max_return", "eval_return",
+PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return", "max_return", "eval_return",
                    "max_height", "distance", "success", "select_return", "select_success"]
-
-
-def save_checkpoint(path, theta, norm, iteration, env_steps, wall_time, best_score, best_iteration):
-    arrays = dict(theta=theta, norm_n=np.array(norm.n), norm_mean=norm.mean, norm_m2=norm.m2,
-                  iteration=np.array(iteration), env_steps=np.array(env_steps), wall_time=np.array(wall_time),
-                  best_score=np.array(best_score), best_iteration=np.array(best_iteration))
-    common.write_file(path, lambda f: np.savez(f, **arrays))
 
 
 def load_checkpoint(path, theta_size):
@@ -232,8 +252,8 @@ def load_checkpoint(path, theta_size):
             ck = {k: f[k] for k in f.files}
     except Exception as e:
         raise ValueError(f"checkpoint {path} cannot be read ({type(e).__name__}); start again with --overwrite") from None
-    if ck["theta"].shape != (theta_size,):
-        raise ValueError(f"checkpoint {path} holds {ck['theta'].size} parameters, this config needs {theta_size}")
+    if ck["c0_theta"].shape != (theta_size,):
+        raise ValueError(f"checkpoint {path} holds {ck['c0_theta'].size} parameters, this config needs {theta_size}")
     return ck
 
 
@@ -242,7 +262,26 @@ def parse_args(argv=None):
     return common.parse_config(Config, argv, "Stage 1: ARS for the Go1 jumps (see the module docstring).")
 
 
+class Search:
+    """One ARS search: its weights, normaliser, iteration count, own env steps and best score."""
+
+    def __init__(self, theta):
+        self.theta, self.norm = theta, Normalizer(OBS_DIM)
+        self.iteration, self.steps, self.best_score = 0, 0, -np.inf
+
+    def state(self, c):
+        return {f"c{c}_theta": self.theta, f"c{c}_norm_n": np.array(self.norm.n), f"c{c}_norm_mean": self.norm.mean,
+                f"c{c}_norm_m2": self.norm.m2, f"c{c}_iteration": np.array(self.iteration),
+                f"c{c}_steps": np.array(self.steps), f"c{c}_best_score": np.array(self.best_score)}
+
+    def load(self, ck, c):
+        self.theta, self.norm.mean, self.norm.m2 = ck[f"c{c}_theta"], ck[f"c{c}_norm_mean"], ck[f"c{c}_norm_m2"]
+        self.norm.n, self.iteration = int(ck[f"c{c}_norm_n"]), int(ck[f"c{c}_iteration"])
+        self.steps, self.best_score = int(ck[f"c{c}_steps"]), float(ck[f"c{c}_best_score"])
+
+
 def train(cfg):
+    cfg = with_recipe(cfg)
     validate(cfg)
     cfg = go1_env.with_springs(cfg)
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_{cfg.policy}_seed{cfg.seed}")
@@ -250,38 +289,46 @@ def train(cfg):
     config = common.run_config(cfg, run_dir=run_dir, stage=1,
                                spring_params=go1_env.robot_config(cfg.robot, go1_env.spring_params(asdict(cfg))))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
-    rng = np.random.default_rng(cfg.seed)
-    theta = initial_theta(cfg.policy, rng)
-    norm = Normalizer(OBS_DIM)
-    iteration, env_steps, wall_offset = 0, 0, 0.0
-    best_score, best_iteration = -np.inf, 0
-    ckpt_path = os.path.join(run_dir, "checkpoint.npz")
-    progress_path = os.path.join(run_dir, "progress.csv")
+    # K short searches from their own seeds, then the best-scored one continued (the recipe's
+    # restarts: ARS's outcome depends much on its seed, and the early score already ranks them)
+    searches = [Search(initial_theta(cfg.policy, np.random.default_rng([cfg.seed, c]))) for c in range(cfg.restarts)]
+    restart_budget = int(cfg.restart_frac * cfg.max_env_steps) if cfg.restarts > 1 else cfg.max_env_steps
+    env_steps, wall_offset, best_score, best_at = 0, 0.0, -np.inf, (0, 0)
+    ckpt_path, progress_path = os.path.join(run_dir, "checkpoint.npz"), os.path.join(run_dir, "progress.csv")
     if resuming:
-        ck = load_checkpoint(ckpt_path, theta.size)
-        theta = ck["theta"]
-        norm.n, norm.mean, norm.m2 = int(ck["norm_n"]), ck["norm_mean"], ck["norm_m2"]
-        iteration, env_steps, wall_offset = int(ck["iteration"]), int(ck["env_steps"]), float(ck["wall_time"])
-        best_score, best_iteration = float(ck["best_score"]), int(ck["best_iteration"])
-        print(f"resuming {run_dir} at iteration {iteration}, {env_steps} env steps", flush=True)
-    common.trim_progress(progress_path, PROGRESS_FIELDS, "iteration", iteration)
+        ck = load_checkpoint(ckpt_path, searches[0].theta.size)
+        for c, search in enumerate(searches):
+            search.load(ck, c)
+        env_steps, wall_offset, best_score = int(ck["env_steps"]), float(ck["wall_time"]), float(ck["best_score"])
+        best_at = tuple(int(v) for v in ck["best_at"])
+        print(f"resuming {run_dir} at {env_steps} env steps", flush=True)
+    common.trim_progress(progress_path, PROGRESS_FIELDS, "env_steps", env_steps)
+
+    def current():  # the search to step next: the first unfinished restart, then the best one
+        for c, search in enumerate(searches):
+            if search.steps < restart_budget:
+                return c
+        return max(range(len(searches)), key=lambda c: (searches[c].best_score, -c))
 
     pool = common.WorkerPool(n_workers, functools.partial(make_env, cfg), rollout)
     t_start = time.time() - wall_offset
     try:
         while env_steps < cfg.max_env_steps:
-            # directions for this iteration come from (seed, iteration): resume needs no RNG state
-            it_rng = np.random.default_rng([cfg.seed, iteration])
+            c = current()
+            search = searches[c]
+            theta, norm, iteration = search.theta, search.norm, search.iteration
+            # directions for this iteration come from (seed, search, iteration): resume needs no RNG state
+            it_rng = np.random.default_rng([cfg.seed, c, iteration])
             deltas = it_rng.standard_normal((cfg.n_directions, theta.size))  # (N, P)
             mean, std = norm.mean.copy(), norm.std.copy()  # frozen for this iteration
             jobs = []
             for k in range(cfg.n_directions):
                 for sign in (+1.0, -1.0):
                     jobs.append((policy_params(theta + sign * cfg.delta_std * deltas[k], cfg.policy, mean, std),
-                                 common.train_seed(cfg.seed, "ars_train", iteration, len(jobs))))
+                                 common.train_seed(cfg.seed, "ars_train", c, iteration, len(jobs))))
             for e in range(cfg.eval_episodes):
                 jobs.append((policy_params(theta, cfg.policy, mean, std),
-                             common.train_seed(cfg.seed, "ars_eval", iteration, e)))
+                             common.train_seed(cfg.seed, "ars_eval", c, iteration, e)))
             results = pool.run(jobs)
             train_res, eval_res = results[:2 * cfg.n_directions], results[2 * cfg.n_directions:]
             r_plus = np.array([r["return"] for r in train_res[0::2]])
@@ -296,11 +343,13 @@ def train(cfg):
                                    "the last good checkpoint is kept")
             for r in train_res:  # merged in job order: deterministic whatever the worker count
                 norm.update(r["steps"], r["obs_sum"], r["obs_sq"])
-            env_steps += sum(r["steps"] for r in train_res)
+            steps = sum(r["steps"] for r in train_res)
+            env_steps += steps
+            search.theta, search.steps, search.iteration = theta, search.steps + steps, iteration + 1
             iteration += 1
             wall = time.time() - t_start
 
-            row = {"iteration": iteration, "env_steps": env_steps, "wall_time": round(wall, 2),
+            row = {"search": c, "iteration": iteration, "env_steps": env_steps, "wall_time": round(wall, 2),
                    "mean_return": float(returns.mean()), "max_return": float(returns.max())}
             if eval_res:
                 row.update(eval_return=float(np.mean([r["return"] for r in eval_res])),
@@ -311,28 +360,34 @@ def train(cfg):
             # direction on one noisy episode, and the last iterate can sit on the edge of a failure
             # (a knee touching the ground in 40 % of noise seeds, measured); the same fixed seeds
             # for every candidate make the scores comparable.
-            last = env_steps >= cfg.max_env_steps
+            last = env_steps >= cfg.max_env_steps or search.steps >= restart_budget > search.steps - steps
             if iteration % cfg.select_every == 0 or last:
                 params = policy_params(theta, cfg.policy, norm.mean, norm.std)
                 sel = pool.run([(params, s) for s in select_seeds(cfg.seed, cfg.select_episodes)])
                 row["select_return"] = float(np.mean([r["return"] for r in sel]))
                 row["select_success"] = float(np.mean([r["metrics"]["success"] for r in sel]))
+                search.best_score = max(search.best_score, row["select_return"])
                 if row["select_return"] > best_score:
-                    best_score, best_iteration = row["select_return"], iteration
+                    best_score, best_at = row["select_return"], (c, iteration)
                     go1_env.save_stage1(os.path.join(run_dir, "policy.npz"), params, cfg.task, cfg.robot,
-                                        config | {"selected_iteration": iteration, "selected_score": best_score})
+                                        config | {"selected_search": c, "selected_iteration": iteration,
+                                                  "selected_score": best_score})
             common.append_row(progress_path, PROGRESS_FIELDS, row)
-            save_checkpoint(ckpt_path, theta, norm, iteration, env_steps, wall, best_score, best_iteration)
+            arrays = {k: v for i, s_ in enumerate(searches) for k, v in s_.state(i).items()}
+            common.write_file(ckpt_path, lambda f: np.savez(f, env_steps=np.array(env_steps), wall_time=np.array(wall),
+                                                            best_score=np.array(best_score), best_at=np.array(best_at),
+                                                            **arrays))
             eta = wall / max(env_steps, 1) * max(cfg.max_env_steps - env_steps, 0)
             ev = (f" | eval {row['eval_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
                   f"ok {row['success']:.0%}") if eval_res else ""
-            sel = f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_iteration})" \
+            sel = f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_at[0]}:{best_at[1]})" \
                 if "select_return" in row else ""
-            print(f"it {iteration:4d} | steps {env_steps:9d} | R mean {row['mean_return']:.3f} "
+            print(f"search {c} it {iteration:4d} | steps {env_steps:9d} | R mean {row['mean_return']:.3f} "
                   f"max {row['max_return']:.3f}{ev}{sel} | {wall / 60:5.1f} min, ETA {eta / 60:5.1f} min", flush=True)
     finally:
         pool.close()
-    print(f"done: {run_dir}/policy.npz (iteration {best_iteration}, score {best_score:.3f})", flush=True)
+    print(f"done: {run_dir}/policy.npz (search {best_at[0]}, iteration {best_at[1]}, score {best_score:.3f})",
+          flush=True)
     return run_dir
 
 

@@ -136,14 +136,14 @@ def stop_on_term():
 
 
 def parse_config(config_class, argv, description):
-    """Every field of the config dataclass is a flag; a None default takes a float."""
+    """Every field of the config dataclass is a flag; a None default takes the field's type."""
     parser = argparse.ArgumentParser(description=description)
     for f in fields(config_class):
         flag = "--" + f.name.replace("_", "-")
-        if isinstance(f.default, bool):
+        if isinstance(f.default, bool) or f.type is bool:
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
         else:
-            parser.add_argument(flag, type=float if f.default is None else type(f.default), default=f.default)
+            parser.add_argument(flag, type=f.type if f.default is None else type(f.default), default=f.default)
     return config_class(**vars(parser.parse_args(argv)))
 
 

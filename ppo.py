@@ -37,7 +37,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import torch
@@ -52,30 +52,55 @@ from springs import SpringParams
 torch.set_num_threads(1)
 
 
+# --- the recipe: one entry per task, the same for both robots and every seed --------------------
+# A setting left at None on the command line comes from the task's entry. Not in the paper (see
+# the fields below): behaviour cloning in DAgger rounds before the PPO phases, a small exploration
+# std, the normaliser frozen after the cloning, the best scored network kept, and an early stop
+# when the score has not improved for `patience` scorings.
+JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
+            imitation_steps=0, finetune_steps=2_000_000, freeze_norm=True, rollout_steps=4096, lr=2e-4,
+            select_every=10, select_episodes=8, patience=15, critic_privileged=False, h_until_landing=True)
+RECIPES = {
+    "jump_in_place": JUMP,
+    # the travel r_d pays is a function of the whole episode, which the value network is shown
+    "jump_forward": JUMP | dict(critic_privileged=True),
+    # its clone stays above the imitation target: the whole imitation budget runs first
+    "pronk": JUMP | dict(imitation_steps=1_000_000, finetune_steps=1_000_000, freeze_norm=False, select_every=0,
+                         patience=0, critic_privileged=True, h_until_landing=False),
+    # the stage-1 flip fails under small action noise (0.01 -> 61 % landed, measured): cloned without
+    # noise in 15 longer rounds, the best-scored round kept, fine-tuned with std 0.01, lr 2e-5 and
+    # 16 k-step rollouts (lr 5e-5 or 2e-4: no flips after 1-3 updates), every update scored on 32
+    # episodes (with 16 it kept a 75 % update)
+    "backflip": JUMP | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, bc_noise=0.0, bc_select=True,
+                            log_std_init=-4.6, lr=2e-5, rollout_steps=16384, finetune_steps=600_000, select_every=1,
+                            select_episodes=32, patience=10, critic_privileged=True, h_until_landing=False),
+}
+
+
 @dataclass
 class Config:
-    """PPO stage-2 settings; every field is a command-line flag."""
+    """PPO stage-2 settings; every field is a command-line flag (None: the task's recipe)."""
 
     task: str = "jump_in_place"  # jump_in_place | jump_forward
     robot: str = "springs"  # springs | rigid
     init: str = ""  # stage-1 policy file to imitate (required)
     seed: int = 1
-    imitation_steps: int = 1_000_000  # budget of the imitation phase [env steps]
+    imitation_steps: int = None  # budget of the imitation phase [env steps]
     imitation_target: float = 0.1  # end imitation when mean ||mu(s) - a_ars|| is below this
-    finetune_steps: int = 2_000_000  # budget of the dense-reward phase [env steps]
-    bc_steps: int = 0  # not in the paper: behaviour cloning on this many env steps first (0 = off)
-    bc_rounds: int = 5  # cloning rounds: the first driven by stage 1, the rest by the network (DAgger)
-    bc_epochs: int = 10  # passes of supervised regression mu(s) -> a_ars over the data, per round
-    bc_noise: float = 0.1  # std of noise added to the executed actions while cloning (DART)
-    bc_select: bool = False  # score each round's cloned network as --select-every scores (needs it);
+    finetune_steps: int = None  # budget of the dense-reward phase [env steps]
+    bc_steps: int = None  # not in the paper: behaviour cloning on this many env steps first (0 = off)
+    bc_rounds: int = None  # cloning rounds: the first driven by stage 1, the rest by the network (DAgger)
+    bc_epochs: int = None  # passes of supervised regression mu(s) -> a_ars over the data, per round
+    bc_noise: float = None  # std of noise added to the executed actions while cloning (DART)
+    bc_select: bool = None  # score each round's cloned network as --select-every scores (needs it);
     # fine-tuning starts from the best, and policy.pt keeps it unless a fine-tuned network scores higher
-    freeze_norm: bool = False  # not in the paper: the observation normaliser stops updating when the
+    freeze_norm: bool = None  # not in the paper: the observation normaliser stops updating when the
     # cloning ends, so the cloned network's inputs keep their meaning (measured on the back-flip: the
     # clone's normaliser moved by 50 k steps of its own rollouts alone took it from 60 % to 10 % flips)
-    rollout_steps: int = 4096  # transitions per update at least: whole episodes, all workers together
+    rollout_steps: int = None  # transitions per update at least: whole episodes, all workers together
     minibatch: int = 128
     epochs: int = 10
-    lr: float = 2e-4
+    lr: float = None
     gamma: float = 0.999  # fine-tuning discount
     gamma_imitation: float = 0.9  # imitation discount (reference sec. 7)
     gae_lambda: float = 0.95
@@ -83,14 +108,16 @@ class Config:
     vf_coef: float = 0.5
     ent_coef: float = 0.0
     max_grad_norm: float = 0.5
-    log_std_init: float = -1.0  # initial log std of the Gaussian policy (std 0.37)
-    critic_privileged: bool = False  # not in the paper: the value network (never the policy) also
+    log_std_init: float = None  # initial log std of the Gaussian policy
+    critic_privileged: bool = None  # not in the paper: the value network (never the policy) also
     # sees the trunk's forward travel, forward velocity and the episode time (PRIVILEGED below)
-    select_every: int = 0  # not in the paper: every this many fine-tuning updates, score the mean
+    select_every: int = None  # not in the paper: every this many fine-tuning updates, score the mean
     # policy on select_episodes fixed-seed episodes; policy.pt keeps the best scored (as ars.py does);
     # 0 = policy.pt is the last update's network
-    select_episodes: int = 8
-    h_until_landing: bool = False  # not in the paper: r_h pays nothing once the first jump has landed
+    select_episodes: int = None
+    patience: int = None  # not in the paper: stop fine-tuning after this many scorings without a
+    # better score (0 = run the whole budget); the same rule for every run of the task
+    h_until_landing: bool = None  # not in the paper: r_h pays nothing once the first jump has landed
     # (jump tasks; used for the rigid jump in place, whose fine-tuning otherwise learned a second
     # jump after landing that crashed 80 % of the time, because r_h pays height at every step)
     d_flight: bool = False  # not in the paper: jump forward's d (in r_d and the end bonus) is the
@@ -117,6 +144,14 @@ class Config:
 
 ROBOTS = ("springs", "rigid")
 HIDDEN = (64, 64)
+
+
+def with_recipe(cfg):
+    """The config with every None setting taken from its task's recipe."""
+    check_task(cfg.task)
+    if cfg.task not in RECIPES:
+        raise ValueError(f"stage 2 has recipes for {', '.join(RECIPES)}, not {cfg.task}")
+    return replace(cfg, **{k: v for k, v in RECIPES[cfg.task].items() if getattr(cfg, k) is None})
 
 
 def validate(cfg):
@@ -146,8 +181,8 @@ def validate(cfg):
         raise ValueError(f"--workers must be positive (or 0 for the number of cores), got {cfg.workers}")
     if not 0.0 <= cfg.rand_level <= 1.0:
         raise ValueError(f"--rand-level must be in [0, 1], got {cfg.rand_level}")
-    if cfg.select_every < 0 or cfg.select_episodes <= 0:
-        raise ValueError("--select-every must be >= 0 and --select-episodes positive")
+    if cfg.select_every < 0 or cfg.select_episodes <= 0 or cfg.patience < 0:
+        raise ValueError("--select-every and --patience must be >= 0 and --select-episodes positive")
     if cfg.bc_select and not (cfg.select_every and cfg.bc_steps):
         raise ValueError("--bc-select needs --bc-steps and --select-every (the fine-tuned networks must be "
                          "scored too)")
@@ -426,6 +461,12 @@ PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", "
                    "success", "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
 
 
+def early_stop(scores, patience):
+    """The recipe's stopping rule: the last `patience` scores are none of them better than the best
+    before them (patience 0: never stop early)."""
+    return bool(patience) and len(scores) > patience and max(scores[-patience:]) <= max(scores[:-patience])
+
+
 def select_score(env, model, norm, seed, n_episodes):
     """Mean dense return of the network's mean action on n_episodes fixed episodes, the same for
     every candidate network (seeds of their own, apart from training's and evaluation's)."""
@@ -494,6 +535,7 @@ def behaviour_cloning(cfg, model, norm, pool, score=None):
 
 
 def train(cfg):
+    cfg = with_recipe(cfg)
     validate(cfg)
     stage1_params, stage1_meta = go1_env.load_stage1(cfg.init, task=cfg.task, robot=cfg.robot)
     springs, notes = go1_env.trained_springs(cfg.init, stage1_meta, asdict(cfg))
@@ -510,7 +552,7 @@ def train(cfg):
     norm = RunningNorm(OBS_DIM_FLIGHT)
     update, env_steps, phase_steps, finetune_updates, wall_offset = 0, 0, 0, 0, 0.0
     phase = "imitation" if cfg.imitation_steps > 0 else "finetune"
-    best_score, best_update, select_env = -math.inf, 0, None
+    best_score, best_update, scores, select_env = -math.inf, 0, [], None
 
     def selection_env():  # made once, in this process, while the workers wait
         nonlocal select_env
@@ -525,7 +567,7 @@ def train(cfg):
               "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2), "update": update,
               "env_steps": env_steps, "phase": phase, "phase_steps": phase_steps, "finetune_updates": finetune_updates,
               "wall_time": time.time() - t_start,
-              "best_score": best_score, "best_update": best_update}
+              "best_score": best_score, "best_update": best_update, "scores": scores}
         common.write_file(ckpt_path, torch_bytes(ck))
     if resuming:
         ck = torch.load(ckpt_path, map_location="cpu", weights_only=True)
@@ -535,7 +577,7 @@ def train(cfg):
         update, env_steps, phase_steps = int(ck["update"]), int(ck["env_steps"]), int(ck["phase_steps"])
         finetune_updates = int(ck["finetune_updates"])
         phase, wall_offset = ck["phase"], float(ck["wall_time"])
-        best_score, best_update = float(ck["best_score"]), int(ck["best_update"])
+        best_score, best_update, scores = float(ck["best_score"]), int(ck["best_update"]), list(ck["scores"])
         print(f"resuming {run_dir} at update {update} ({phase}), {env_steps} env steps", flush=True)
     common.trim_progress(progress_path, PROGRESS_FIELDS, "update", update)
 
@@ -549,12 +591,16 @@ def train(cfg):
                 score = lambda m, n: select_score(selection_env(), m, n, cfg.seed, cfg.select_episodes)  # noqa: E731
             clone_score = behaviour_cloning(cfg, model, norm, pool, score=score)
             if clone_score is not None:  # the clone is the first candidate (update 0)
-                best_score = clone_score
+                best_score, scores = clone_score, [clone_score]
                 save_policy(policy_path, model, norm, cfg.task, cfg.robot,
                             config | {"selected_update": 0, "selected_score": best_score})
             save_checkpoint()  # a kill from here on resumes after the cloning
         while True:
             budget = cfg.imitation_steps if phase == "imitation" else cfg.finetune_steps
+            if early_stop(scores, cfg.patience):
+                print(f"early stop: no better score in the last {cfg.patience} scorings (best {best_score:.3f} at "
+                      f"update {best_update})", flush=True)
+                break
             if phase_steps >= budget:
                 if phase == "imitation":
                     phase, phase_steps = "finetune", 0
@@ -631,6 +677,7 @@ def train(cfg):
             if cfg.select_every and phase == "finetune":
                 if finetune_updates % cfg.select_every == 0 or phase_steps >= cfg.finetune_steps:
                     row["select_return"] = select_score(selection_env(), model, norm, cfg.seed, cfg.select_episodes)
+                    scores.append(row["select_return"])
                     if row["select_return"] > best_score:
                         best_score, best_update = row["select_return"], update
                         save_policy(policy_path, model, norm, cfg.task, cfg.robot,

@@ -95,6 +95,13 @@ STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 # on is the travel at that touchdown. Table V pays d = x - x0 to the end of the episode.
 STAGE2["jump_forward"].update(d_until_landing=True)
 
+# Jump forward, changed here from Table IV (measured, see NOTES.md), for both robots: r_h pays
+# a_h = 0.02 (not 6.5e-3) per step only for heights over h_min = 0.45 m (not 0.29 m, which pays the
+# standing robot at every step), and d_max = 2.0 m (not 1.3 m: the travel at touchdown that r_d
+# pays reached 1.27 m, so the cap bound). With Table IV's row the springs jump stayed at 1.008 m
+# with a 0.60 m apex; with this one, 1.284 m (rigid 1.027 m).
+STAGE2["jump_forward"].update(a_h=0.02, h_min=0.45, d_max=2.0)
+
 STAGE2.update({
     "pronk": dict(
         a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)

@@ -308,7 +308,8 @@ def test_stage2_terms_by_hand():
     assert rewards.r_bonus2_jip(1.1, False, c) == 0.0
     cf = rewards.STAGE2["jump_forward"]
     assert rewards.r_d_jf(0.7, cf) == pytest.approx(1.52e-2 * 0.7)
-    assert rewards.r_d_jf(2.0, cf) == pytest.approx(1.52e-2 * 1.3)
+    assert rewards.r_d_jf(2.5, cf) == pytest.approx(1.52e-2 * 2.0)  # d_max 2.0, changed from Table IV's 1.3
+    assert rewards.r_h(0.40, cf) == 0.0 and rewards.r_h(0.8, cf) == pytest.approx(0.02 * 0.8)  # h_min 0.45, a_h 0.02
     assert rewards.r_bonus2_jf(1.0, 1.2, False, cf) == pytest.approx(0.025 * 2.2)
     assert rewards.r_bonus2_jf(1.0, 1.2, True, cf) == 0.0
     total, terms = rewards.stage2_reward("jump_forward", h=0.5, f=900.0, drift=0.3, forward=0.3,
@@ -453,7 +454,7 @@ def test_behaviour_selector_phases():
 
 
 def _ars_args(tmp_path, *extra):
-    return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--n-directions", "2", "--n-top", "1",
+    return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2", "--n-top", "1",
             "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--run-dir", str(tmp_path), *extra]
 
 
@@ -528,6 +529,15 @@ def _stage1_file(path, task="jump_in_place", robot="springs"):
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
     go1_env.save_stage1(str(path), params, task, robot, {"spring_params": go1_env.robot_config(robot, SpringParams())})
     return str(path)
+
+
+def _ppo(init):
+    """ppo.py from a stage-1 file with plain PPO settings (no cloning, selection or early stop), so
+    that a test's own flags are all that its run does beyond the paper's PPO."""
+    return ["ppo.py", "--init", init, "--bc-steps", "0", "--no-bc-select", "--no-freeze-norm", "--select-every", "0",
+            "--patience", "0", "--no-h-until-landing", "--no-critic-privileged", "--log-std-init", "-1.0",
+            "--lr", "2e-4", "--bc-rounds", "5", "--bc-epochs", "10", "--bc-noise", "0.1", "--select-episodes", "8",
+            "--rollout-steps", "4096"]
 
 
 @pytest.mark.parametrize("last", [0.0, 0.7])  # terminated: no bootstrap; truncated: V(s_T)
@@ -606,7 +616,7 @@ def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
 def test_ppo_end_to_end(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script("ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "256",
+    out = run_script(*_ppo(init), "--imitation-steps", "256", "--finetune-steps", "256",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "2",
                      "--bc-steps", "200", "--bc-epochs", "2", "--run-dir", str(run))
     assert out.returncode == 0, out.stderr
@@ -627,7 +637,7 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
     import ppo
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "1024",
+    out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "1024",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
                      "--lr", "0.01", "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run))
     assert out.returncode == 0, out.stderr
@@ -656,7 +666,7 @@ def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
     import ppo
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "256",
+    out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "256",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
                      "--bc-steps", "900", "--bc-rounds", "3", "--bc-epochs", "2", "--bc-select",
                      "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run))
@@ -680,7 +690,7 @@ def test_ppo_freeze_norm_keeps_the_clones_normaliser(tmp_path, freeze):
     import ppo
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "512",
+    out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "512",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
                      "--bc-steps", "400", "--bc-rounds", "1", "--bc-epochs", "1", "--run-dir", str(run),
                      *(["--freeze-norm"] if freeze else []))
@@ -703,7 +713,7 @@ def test_ppo_rejects_wrong_init(tmp_path, case):
     else:
         init = str(tmp_path / "junk.pt")
         open(init, "wb").write(b"junk")
-    out = run_script("ppo.py", "--init", init, "--run-dir", str(tmp_path / "run"))
+    out = run_script(*_ppo(init), "--run-dir", str(tmp_path / "run"))
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
@@ -808,8 +818,9 @@ def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
     assert len(_progress(cut)) < len(_progress(whole)), "the run ended before it could be killed"
     res = run_script(*flags, "--run-dir", str(cut), "--resume")
     assert res.returncode == 0, res.stderr
-    keys = ["iteration", "env_steps", "mean_return", "max_return"]
+    keys = ["search", "iteration", "env_steps", "mean_return", "max_return"]
     assert [[r[k] for k in keys] for r in _progress(cut)] == [[r[k] for k in keys] for r in _progress(whole)]
+    assert {r["search"] for r in _progress(whole)} == {"0", "1", "2"}  # the recipe's restarts, killed among them
     a, _ = go1_env.load_stage1(str(whole / "policy.npz"))
     b, _ = go1_env.load_stage1(str(cut / "policy.npz"))
     assert np.array_equal(a["W"], b["W"]) and np.array_equal(a["obs_std"], b["obs_std"])
@@ -830,7 +841,7 @@ def test_ppo_same_seed_same_run_any_worker_count(tmp_path):
     # a rollout is whole episodes in the order of their seeds, however many workers run them
     import csv
     init = _stage1_file(tmp_path / "s1.npz")
-    flags = ["ppo.py", "--init", init, "--imitation-steps", "256", "--finetune-steps", "256", "--rollout-steps",
+    flags = [*_ppo(init), "--imitation-steps", "256", "--finetune-steps", "256", "--rollout-steps",
              "256", "--minibatch", "64", "--epochs", "2", "--bc-steps", "300", "--bc-rounds", "2"]
     for name in ("1", "2", "3"):
         out = run_script(*flags, "--workers", name, "--run-dir", str(tmp_path / name))
@@ -883,7 +894,7 @@ def test_failing_or_dead_worker_stops_the_run():
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
-    out = run_script("ppo.py", "--init", init, "--run-dir", str(tmp_path / "run"), *flags)
+    out = run_script(*_ppo(init), "--run-dir", str(tmp_path / "run"), *flags)
     assert out.returncode == 2 and message in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
@@ -895,7 +906,7 @@ def test_unwritable_output_folders(tmp_path):
     out = run_script(*_ars_args(blocker / "run"))
     assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
     init = _stage1_file(tmp_path / "s1.npz")
-    out = run_script("ppo.py", "--init", init, "--run-dir", str(blocker / "run"))
+    out = run_script(*_ppo(init), "--run-dir", str(blocker / "run"))
     assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
     out = run_script("evaluate.py", init, "--episodes", "1", "--json", str(blocker / "e.json"))
     assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
@@ -1256,7 +1267,7 @@ def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     keys = ["update", "phase", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "select_return"]
     for budget in ("512", "1024"):
-        out = run_script("ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", budget,
+        out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", budget,
                          "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
                          "--select-every", "1", "--select-episodes", "1", "--run-dir", str(tmp_path / f"ppo{budget}"))
         assert out.returncode == 0, out.stderr
@@ -1267,7 +1278,7 @@ def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
 def test_ppo_non_finite_learning_stops_and_keeps_checkpoint(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script("ppo.py", "--init", init, "--lr", "1e30", "--imitation-steps", "2048", "--finetune-steps", "0",
+    out = run_script(*_ppo(init), "--lr", "1e30", "--imitation-steps", "2048", "--finetune-steps", "0",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
                      "--run-dir", str(run))
     assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
@@ -1351,7 +1362,7 @@ def _same_stage2_files(a, b):
 @pytest.mark.parametrize("kill_after", [1, 3])  # update 1 ends the imitation (the phase switch); 3 is ordinary
 def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path, kill_after):
     init = _stage1_file(tmp_path / "s1.npz")
-    flags = ["ppo.py", "--init", init, "--imitation-steps", "2000", "--imitation-target", "10", "--finetune-steps",
+    flags = [*_ppo(init), "--imitation-steps", "2000", "--imitation-target", "10", "--finetune-steps",
              "1024", "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
              "--select-every", "2", "--select-episodes", "1"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
@@ -1381,7 +1392,7 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path,
 
 def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
-    flags = ["ppo.py", "--init", init, "--imitation-steps", "0", "--finetune-steps", "512", "--rollout-steps", "256",
+    flags = [*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "512", "--rollout-steps", "256",
              "--minibatch", "64", "--epochs", "1", "--workers", "1", "--bc-steps", "600", "--bc-rounds", "2"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
@@ -1401,7 +1412,7 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_pat
     out = run_script(*_ars_args(b, "--max-env-steps", "1201", "--workers", "1", "--resume"))
     assert out.returncode == 0, out.stderr
     ca, cb = np.load(a / "checkpoint.npz"), np.load(b / "checkpoint.npz")
-    assert np.array_equal(ca["theta"], cb["theta"]) and np.array_equal(ca["norm_m2"], cb["norm_m2"])
+    assert np.array_equal(ca["c0_theta"], cb["c0_theta"]) and np.array_equal(ca["c0_norm_m2"], cb["c0_norm_m2"])
 
 
 def test_write_file_failure_is_one_line_and_leaves_the_old_file(tmp_path):
@@ -1452,7 +1463,7 @@ def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path
                          "--select-episodes", "1")[1:]
     elif learner == "ppo":
         name, main = "checkpoint.pt", ppo.main
-        argv = ["--init", init, "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps", "256",
+        argv = [*_ppo(init)[1:], "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps", "256",
                 "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
     else:
         run.mkdir()
@@ -1469,10 +1480,10 @@ def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path
     assert not [f for f in os.listdir(run) if "tmp" in f]
     monkeypatch.undo()
     if learner == "ars":
-        assert int(np.load(run / name)["iteration"]) == 1
+        assert int(np.load(run / name)["c0_iteration"]) == 1
         assert go1_env.load_stage1(str(run / "policy.npz"))[0]["W"].shape == (6, OBS_DIM)
         ars.main(argv + ["--resume"])  # space freed: the run continues
-        assert int(np.load(run / name)["iteration"]) >= 3
+        assert int(np.load(run / name)["c0_iteration"]) >= 3
     elif learner == "ppo":
         assert _checkpoint_update(run) == 1
         ppo.main(argv + ["--resume"])
@@ -1544,3 +1555,40 @@ def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
         rows = [[{k: v for k, v in r.items() if k not in ("wall_time", "learn_frac")} for r in csv.DictReader(open(d / f))]
                 for d in (a, b)]
         assert rows[0] == rows[1] and rows[0], f
+
+
+def test_ars_restarts_continue_the_best_scored_search(tmp_path):
+    run = tmp_path / "run"
+    out = run_script("ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "2", "--eval-episodes", "0",
+                     "--max-env-steps", "9000", "--restarts", "3", "--restart-frac", "0.2", "--select-every", "2",
+                     "--select-episodes", "1", "--run-dir", str(run))
+    assert out.returncode == 0, out.stderr
+    rows = _progress(run)
+    own, phase, prev = {0: 0, 1: 0, 2: 0}, [], 0  # each search's own steps; where each row falls
+    for r in rows:
+        c, steps = int(r["search"]), int(r["env_steps"])
+        restarting = own[c] < 0.2 * 9000
+        own[c] += steps - prev
+        prev = steps
+        phase.append((c, restarting))
+        if restarting and own[c] >= 0.2 * 9000:
+            assert r["select_return"], "a restart is scored when its share of the budget is spent"
+    restarts = [c for c, restarting in phase if restarting]
+    assert restarts == sorted(restarts) and set(restarts) == {0, 1, 2}  # 0, then 1, then 2
+    best = {c: max(float(r["select_return"]) for r, (cc, rs) in zip(rows, phase) if cc == c and rs
+                   and r["select_return"]) for c in range(3)}
+    continued = {c for c, restarting in phase if not restarting}
+    assert continued == {max(range(3), key=lambda c: (best[c], -c))}  # then only the best-scored one
+    meta = go1_env.load_stage1(str(run / "policy.npz"))[1]["config"]
+    assert meta["selected_score"] == pytest.approx(max(float(r["select_return"]) for r in rows if r["select_return"]))
+
+
+def test_early_stopping_rule_on_a_hand_made_score_sequence():
+    import ppo
+    assert not ppo.early_stop([1.0, 0.5, 0.4], 0)  # patience 0: never
+    assert not ppo.early_stop([1.0, 0.5], 2)  # not yet patience scorings after the best
+    assert ppo.early_stop([1.0, 0.5, 0.4], 2)
+    assert ppo.early_stop([1.0, 0.5, 1.0], 2)  # an equal score is no improvement
+    assert not ppo.early_stop([1.0, 0.5, 1.1], 2)
+    assert not ppo.early_stop([0.1, 0.2, 0.3, 0.2], 2)
+    assert ppo.early_stop([0.1, 0.3, 0.2, 0.25], 2)
