@@ -5,6 +5,7 @@ import argparse
 import contextlib
 import csv
 import errno
+import io
 import json
 import multiprocessing as mp
 import os
@@ -74,7 +75,6 @@ def trim_progress(path, names, key, last):
 
 
 def _csv_text(names, rows):
-    import io
     out = io.StringIO()
     w = csv.DictWriter(out, names)
     w.writeheader()
@@ -83,12 +83,8 @@ def _csv_text(names, rows):
 
 
 # --- run folders ------------------------------------------------------------------------------------------
-NOT_SETTINGS = ("resume", "overwrite", "workers", "run_dir", "out")  # may change on --resume
-
-
-def run_config(cfg, **extra):
-    """What a run records of its config dataclass: its settings, without how it was started."""
-    return {k: v for k, v in asdict(cfg).items() if k not in ("resume", "overwrite", "workers", "out")} | extra
+HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run
+NOT_SETTINGS = HOW_STARTED + ("run_dir",)  # may change on --resume
 RUN_FILES = ("config.json", "progress.csv", "checkpoint.npz", "checkpoint.pt", "policy.npz", "policy.pt")
 
 
@@ -121,18 +117,22 @@ def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
         has_checkpoint = resume and os.path.isfile(os.path.join(run_dir, checkpoint))
         if resume and not has_checkpoint:
             print(f"{run_dir} has no checkpoint yet: starting from the beginning", flush=True)
-        if not has_checkpoint:
-            with open(os.path.join(run_dir, "progress.csv"), "w"):
-                pass
     except OSError as e:
         raise write_error(e, run_dir, kept="") from None
     return has_checkpoint
 
 
+def run_config(cfg, **extra):
+    """What a run records of its config dataclass: its settings, without how it was started."""
+    return {k: v for k, v in asdict(cfg).items() if k not in HOW_STARTED} | extra
+
+
 # --- config <-> command line ------------------------------------------------------------------------------
 def stop_on_term():
     """SIGTERM ends the script as Ctrl-C does: its `finally` blocks close the worker pool."""
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, interrupt)
 
 
 def parse_config(config_class, argv, description):

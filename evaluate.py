@@ -30,8 +30,7 @@ def load_policy(path):
         raise PolicyFileError(f"policy file {path} does not exist")
     if path.endswith(".pt"):
         import ppo  # torch only when a stage-2 file is asked for
-        stage, meta, _, make = ppo.load_stage2_runner(path)
-        return stage, meta, make
+        return ppo.load_stage2_runner(path)
     params, meta = go1_env.load_stage1(path)
     return 1, meta, lambda env: Stage1Controller(params, env.home_action, meta["task"])
 

@@ -446,9 +446,9 @@ class Stage2Runner:
 
 
 def load_stage2_runner(path):
-    """For evaluate.py: -> (stage, meta, springs, make(env) -> controller)."""
+    """For evaluate.py: -> (stage, meta, make(env) -> controller)."""
     layers, mean, std, meta = load_policy(path)
-    return 2, meta, meta["robot"] == "springs", lambda env: Stage2Runner(layers, mean, std)
+    return 2, meta, lambda env: Stage2Runner(layers, mean, std)
 
 
 # --- main ----------------------------------------------------------------------------------------------
