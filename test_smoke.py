@@ -750,51 +750,110 @@ def test_run_all_smoke(tmp_path):
         assert re.search(rf"^== {section} took \d+ s \(the chain so far: \d+ s\)$", out.stdout, re.M), section
     res = tmp_path / "run" / "results"
     for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
-                 "pronk_springs", "backflip_springs"):
+                 "pronk_springs", "backflip_springs", "jump_in_place_springs_rand", "jump_forward_springs_rand"):
         for f in ("stage1.npz", "stage2.pt", "eval_stage1.json", "eval_stage2.json", "stage1_progress.csv",
-                  "stage2_progress.csv"):
-            assert (res / name / f).is_file(), f"{name}/{f} missing"
+                  "stage2_progress.csv", "stage1_config.json", "stage2_config.json"):
+            assert (res / name / "seed1" / f).is_file(), f"{name}/seed1/{f} missing"
         assert (res / "figures" / f"{name}.gif").is_file()
         assert (res / "figures" / f"learning_{name}.png").is_file()
-    assert (res / "figures" / "ars_linear_vs_mlp.png").is_file()
-    assert (res / "figures" / "trajectory_jump_forward.png").is_file()
-    assert (res / "figures" / "pronk_limit_cycle.png").is_file()
-    assert (res / "backflip_rigid" / "eval_stage1.json").is_file()
+    for name in ("jump_in_place_springs", "jump_forward_springs", "jump_in_place_springs_rand"):
+        assert (res / name / "seed1" / "eval_stage2_rand.json").is_file()
+    assert (res / "backflip_rigid" / "seed1" / "eval_stage1.json").is_file()
+    assert not (res / "backflip_rigid" / "seed1" / "stage2.pt").exists()
+    for fig in ("trajectory_jump_forward.png", "pronk_limit_cycle.png", "randomisation.png"):
+        assert (res / "figures" / fig).is_file(), fig
     md = (res / "RESULTS.md").read_text()
-    assert "| pronk_springs | 1 |" in md and "apex spread" in md
-    assert "| jump_forward: springs over rigid, stage 2 distance | >= +15 % |" in md
-    assert (res / "figures" / "randomisation.png").is_file()
-    assert "| jump_forward | ARS-r | 1 |" in md and (res / "jump_in_place_springs_rand" / "stage1.npz").is_file()
-    assert "| jump_forward | ARS+DRL-r | 1 |" in md
-    for name in ("jump_in_place_springs_rand", "jump_forward_springs_rand"):
-        assert (res / name / "stage2.pt").is_file() and (res / name / "eval_stage2_rand.json").is_file()
+    assert "| jump_forward: springs over rigid, medians of stage 2 distance | >= +15% |" in md
+    assert "| jump_forward | ARS+DRL-r |" in md
     # RESULTS.md's numbers are the evaluation JSON's
-    rep = json.load(open(res / "jump_forward_rigid" / "eval_stage2.json"))
-    s = rep["summary"]["max_height"]
+    s = json.load(open(res / "jump_forward_rigid" / "seed1" / "eval_stage2.json"))["summary"]["max_height"]
     assert f"{s['mean']:.3f} ± {s['std']:.3f}" in md
-    assert not os.path.exists(os.path.join(HERE, "results", "RESULTS.md.tmp"))
+    assert not list(res.glob("*.tmp"))
 
 
-def test_results_targets_follow_the_evaluations():
-    import copy
+def _chain_commands(**env):
+    out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, capture_output=True, text=True, timeout=60,
+                         env=dict(os.environ, DRY_RUN="1", SMOKE="1", RUN="R", **env))
+    assert out.returncode == 0, out.stderr
+    return [line[2:] for line in out.stdout.splitlines() if line.startswith("+ python")]
+
+
+def test_the_recipe_table_is_the_only_source_of_settings():
+    # every training line of a two-seed chain differs from its task's other lines only in robot, seed and
+    # paths: what it trains with comes from RECIPES in ars.py and ppo.py
+    cmds = _chain_commands(SEEDS="1 2")
+    assert len(cmds) == 2 * (7 + 6)  # 7 stage-1 lines, 6 stage-2 lines, for each seed
+    by_task = {}
+    for cmd in cmds:
+        words = cmd.split()
+        task = words[words.index("--task") + 1]
+        seed, robot = words[words.index("--seed") + 1], words[words.index("--robot") + 1]
+        assert seed in ("1", "2") and robot in ("springs", "rigid")
+        masked = re.sub(r"\S*(seed\d|R/)\S*", "PATH", cmd)
+        masked = masked.replace(f"--seed {seed}", "--seed S").replace(f"--robot {robot}", "--robot X")
+        masked = masked.replace(f"_{robot}", "_X")
+        by_task.setdefault((task, words[1]), set()).add(masked)
+    assert len(by_task) == 4 + 4  # the four tasks, both stages
+    for key, variants in by_task.items():
+        assert len(variants) == 1, (key, variants)
+        flags = {w for w in next(iter(variants)).split() if w.startswith("--")}
+        smoke = {"--max-env-steps", "--bc-steps", "--bc-rounds", "--imitation-steps", "--finetune-steps",
+                 "--rollout-steps", "--select-episodes"}  # SMOKE's budgets, the same for every line
+        assert flags - smoke <= {"--task", "--robot", "--seed", "--init", "--workers", "--run-dir", "--resume"}, flags
+
+
+def test_a_bad_seeds_value_stops_the_chain_before_anything_runs(tmp_path):
+    for bad in ("1 x", "0", "1,2", "-1", "2.5"):
+        out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, capture_output=True, text=True, timeout=60,
+                             env=dict(os.environ, SEEDS=bad, RUN=str(tmp_path / "run")))
+        assert out.returncode == 2 and out.stdout == "", bad
+        assert out.stderr.strip().splitlines() == [f"run_all.sh: SEEDS must be positive integers, got "
+                                                   f"'{bad.split()[-1] if bad == '1 x' else bad.split()[0]}'"]
+        assert not (tmp_path / "run").exists()
+    assert len(_chain_commands(SEEDS="3")) == 13
+
+
+def test_results_targets_are_checked_over_seeds(tmp_path):
+    # a results tree of three seeds made from the committed evaluations, with hand-set figures
     import report
-    data = report.collect(os.path.join(HERE, "results"))
-    rows = {what: (shown, met) for what, _, shown, met in report.acceptance(data)}
-    ev = json.load(open(os.path.join(HERE, "results/jump_forward_springs/eval_stage2.json")))["summary"]
-    rigid = json.load(open(os.path.join(HERE, "results/jump_forward_rigid/eval_stage2.json")))["summary"]
-    d_s, d_r = ev["distance"]["mean"], rigid["distance"]["mean"]
-    assert rows["jump_forward, springs, stage 2: distance"] == (f"{d_s:.3f} m", d_s >= 1.20)
-    assert rows["jump_forward: springs over rigid, stage 2 distance"] == (f"{d_s / d_r - 1:+.1%}", d_s / d_r >= 1.15)
-    # a farther springs jump flips both rows; a missing file shows as unchecked, not as met
-    far = copy.deepcopy(data)
-    far["jump_forward_springs"]["stage2"]["summary"]["distance"]["mean"] = 1.16 * d_r + 0.2
-    rows = {what: met for what, _, _, met in report.acceptance(far)}
-    assert rows["jump_forward, springs, stage 2: distance"]
-    assert rows["jump_forward: springs over rigid, stage 2 distance"]
-    del far["jump_forward_rigid"]
-    rows = {what: (shown, met) for what, _, shown, met in report.acceptance(far)}
-    assert rows["jump_forward, rigid, stage 2: distance"] == ("-", None)
-    assert "| jump_forward, rigid, stage 2: distance | >= 1.00 m | - | - |" in "\n".join(report.acceptance_md(far))
+    src = os.path.join(HERE, "results", "per_line")
+    for name in ("jump_forward_springs", "jump_forward_rigid"):
+        for seed in (1, 2, 3):
+            d = tmp_path / name / f"seed{seed}"
+            d.mkdir(parents=True)
+            for stage in ("stage1", "stage2"):
+                rep = json.load(open(os.path.join(src, name, f"eval_{stage}.json")))
+                (d / f"eval_{stage}.json").write_text(json.dumps(rep))
+    data = report.collect(str(tmp_path))
+    assert list(data["jump_forward_springs"]) == [1, 2, 3]
+
+    def set_distance(name, stage, values):
+        for seed, v in zip((1, 2, 3), values):
+            data[name][seed][stage]["summary"]["distance"]["mean"] = v
+
+    def rows():
+        return {what: (shown, met) for what, _, shown, met in report.acceptance(data)}
+    set_distance("jump_forward_springs", "stage2", (1.30, 1.10, 1.25))  # median 1.25, worst 1.10 >= 1.08
+    set_distance("jump_forward_rigid", "stage2", (1.00, 1.05, 0.95))  # median 1.00
+    set_distance("jump_forward_springs", "stage1", (0.8, 0.8, 0.8))
+    r = rows()
+    assert r["jump_forward_springs, stage 2 distance: median over seeds"] == ("1.250 m", True)
+    assert r["jump_forward_springs, stage 2 distance: worst seed"] == ("1.100 m", True)
+    assert r["jump_forward: springs over rigid, medians of stage 2 distance"] == ("+25.0%", True)
+    assert r["jump_forward_rigid, stage 2 distance: worst seed"] == ("0.950 m", True)
+    set_distance("jump_forward_rigid", "stage2", (1.00, 1.10, 0.89))  # worst below 90 % of 1.00
+    set_distance("jump_forward_springs", "stage1", (0.8, 1.2, 0.8))  # seed 2: stage 2 below stage 1
+    r = rows()
+    assert r["jump_forward_rigid, stage 2 distance: worst seed"] == ("0.890 m", False)
+    assert r["jump_forward: springs over rigid, medians of stage 2 distance"] == ("+25.0%", True)
+    assert r["jump_forward_springs: stage 2 beats stage 1 on every seed (distance)"][1] is False
+    # a missing seed leaves a row unchecked, never met
+    del data["jump_forward_rigid"][3]
+    r = rows()
+    assert r["jump_forward_rigid, stage 2 distance: median over seeds"] == ("1.050 m (2 of 3 seeds)", None)
+    assert r["jump_in_place_springs, stage 2 max height: median over seeds"] == ("-", None)
+    assert "| jump_in_place_rigid, stage 2 max height: median over seeds | >= 1.00 m | - | - |" in "\n".join(
+        report.acceptance_md(data))
 
 
 # --- reliability: kills, determinism, dead workers, bad input ------------------------------------------
@@ -984,7 +1043,7 @@ def test_backflip_stage1_by_hand():
 def test_backflip_stage1_bonus_follows_the_episode_success():
     """The env hands the reward its own success verdict: the bonus is paid exactly when the flip
     lands. The committed stage-1 flip lands on evaluation seed 1000 and not on 1019 (eval_stage1.json)."""
-    params, _ = go1_env.load_stage1(os.path.join(HERE, "results", "backflip_springs", "stage1.npz"))
+    params, _ = go1_env.load_stage1(os.path.join(HERE, "results", "per_line", "backflip_springs", "stage1.npz"))
     env = Go1Env("backflip", obs_noise=True)
     flip = go1_env.Stage1Controller(params, env.home_action, "backflip")
     seen = set()
@@ -1061,7 +1120,7 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
     c = dict(rewards.STAGE2["jump_forward"], d_until_landing=rule != "table_v")
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
     import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
-    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
                  d_flight=rule == "flight")
@@ -1114,7 +1173,7 @@ def test_env_pays_the_changed_stage1_reward():
     # under h_f = 0.6, d_f = 2.0: the motion is the same, and each end reward is Eq. r_end-jf plus
     # the bonus with its own constants
     import evaluate
-    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_forward_springs/stage1.npz"))
+    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
     paid, motion = {}, {}
     for reward in ("", "h_max=0.6,d_max=2.0"):
@@ -1138,7 +1197,7 @@ def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_u
     c = dict(rewards.STAGE2["jump_in_place"], h_min=0.2)
     monkeypatch.setitem(rewards.STAGE2, "jump_in_place", c)
     import evaluate  # the committed rigid stage-1 jump drives: one jump, then it stands
-    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_in_place_rigid/stage1.npz"))
+    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_in_place", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
                  h_until_landing=h_until_landing)
@@ -1496,8 +1555,8 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     # the course's spring exercise changes springs.py's defaults: a file keeps the robot it was trained on
     import dataclasses
     import evaluate
-    path = os.path.join(HERE, "results/jump_in_place_springs/stage1.npz")
-    committed = json.load(open(os.path.join(HERE, "results/jump_in_place_springs/eval_stage1.json")))["episodes"][0]
+    path = os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz")
+    committed = json.load(open(os.path.join(HERE, "results/per_line/jump_in_place_springs/eval_stage1.json")))["episodes"][0]
 
     @dataclasses.dataclass
     class Stiffer(SpringParams):
@@ -1523,7 +1582,7 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     assert len(err) == 1 and "does not record its springs" in err[0]
     # the rigid robot has no springs to set
     with pytest.raises(ValueError, match="need --robot springs"):
-        evaluate.evaluate(os.path.join(HERE, "results/jump_in_place_rigid/stage1.npz"), 1, springs={"k_calf": 30.0})
+        evaluate.evaluate(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"), 1, springs={"k_calf": 30.0})
 
 
 def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
@@ -1537,7 +1596,7 @@ def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
         return subprocess.Popen(["bash", "run_all.sh"], cwd=HERE, env=dict(env, RUN=str(run)),
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     assert chain(tmp_path / "whole").wait(timeout=300) == 0
-    m = tmp_path / "cut" / "jump_in_place_springs"
+    m = tmp_path / "cut" / "jump_in_place_springs" / "seed1"
 
     def log_says_done(name):
         return lambda: (m / name).exists() and "done:" in (m / name).read_text()
@@ -1545,7 +1604,7 @@ def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
                   lambda: (m / "stage2" / "config.json").exists(), log_says_done("stage2.log")):
         _kill_when(chain(tmp_path / "cut"), point, timeout=300)
     assert chain(tmp_path / "cut").wait(timeout=300) == 0
-    a, b = (tmp_path / run / "results" / "jump_in_place_springs" for run in ("whole", "cut"))
+    a, b = (tmp_path / run / "results" / "jump_in_place_springs" / "seed1" for run in ("whole", "cut"))
     pa, pb = go1_env.load_stage1(str(a / "stage1.npz"))[0], go1_env.load_stage1(str(b / "stage1.npz"))[0]
     assert all(np.array_equal(pa[k], pb[k]) for k in ("W", "b", "obs_mean", "obs_std"))
     ta, tb = (torch.load(d / "stage2.pt", weights_only=True) for d in (a, b))
