@@ -14,6 +14,7 @@ import json
 import os
 import signal
 import sys
+import time
 
 import numpy as np
 
@@ -103,6 +104,38 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip="", 
     return len(frames)
 
 
+def watch(policy_path, seed=1000, springs=None):
+    """The PyBullet window in real time, the camera following the trunk; episodes (seeds seed,
+    seed+1, ...) loop until the window is closed or Ctrl-C is pressed."""
+    if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+        raise RuntimeError("--gui needs a display (DISPLAY is not set); on a machine without one, "
+                           "render a GIF with --gif instead")
+    stage, meta, env, controller = policy_env(policy_path, springs, render=True)
+    p = env.p
+    p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
+    start = [time.time()]
+
+    def follow(info):
+        if not p.isConnected():
+            raise KeyboardInterrupt
+        x, _, z = info["pos"]
+        p.resetDebugVisualizerCamera(cameraDistance=1.8, cameraYaw=20, cameraPitch=-12,
+                                     cameraTargetPosition=[x, 0, max(z, 0.3)])
+        time.sleep(max(0.0, start[0] + env.t * go1_env.POLICY_DT - time.time()))  # real time
+    try:
+        while True:
+            start[0] = time.time()
+            _, info, _ = go1_env.run_episode(env, controller, seed=seed, on_step=follow)
+            m = info["metrics"]
+            print(f"episode seed {seed}: height {m['max_height']:.3f} m, distance {m['distance']:+.3f} m, "
+                  f"success {bool(m['success'])}", flush=True)
+            seed += 1
+    except (KeyboardInterrupt, go1_env.pybullet.error):  # Ctrl-C, or the window was closed
+        pass
+    finally:
+        env.close()
+
+
 def summarise(episodes):
     out = {}
     for key in SUMMARY_METRICS + ("return",):
@@ -148,6 +181,8 @@ def main(argv=None):
     parser.add_argument("--randomize", action="store_true", help="a randomised robot every episode (Table II)")
     parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF instead")
     parser.add_argument("--strip", default="", help="with --gif: also a PNG strip of six snapshots")
+    parser.add_argument("--gui", action="store_true", help="watch the policy live in the PyBullet window "
+                        "(episodes loop until the window is closed or Ctrl-C)")
     for flag in go1_env.SPRING_FLAGS:
         parser.add_argument("--" + flag.replace("_", "-"), type=float, default=None,
                             help="evaluate on a robot with this spring constant instead of the file's")
@@ -156,6 +191,8 @@ def main(argv=None):
     try:
         if args.episodes <= 0:
             raise ValueError(f"--episodes must be positive, got {args.episodes}")
+        if args.gui:
+            return watch(args.policy, seed=args.seed, springs=springs)
         if args.gif:
             n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=springs)
             print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))

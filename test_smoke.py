@@ -1651,3 +1651,12 @@ def test_early_stopping_rule_on_a_hand_made_score_sequence():
     assert not ppo.early_stop([1.0, 0.5, 1.1], 2)
     assert not ppo.early_stop([0.1, 0.2, 0.3, 0.2], 2)
     assert ppo.early_stop([0.1, 0.3, 0.2, 0.25], 2)
+
+
+def test_gui_without_a_display_is_a_one_line_error():
+    env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
+    out = subprocess.run([sys.executable, "evaluate.py", os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz"),
+                          "--gui"], cwd=HERE, env=env, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines() == ["evaluate.py: error: --gui needs a display (DISPLAY is not set); on a "
+                                               "machine without one, render a GIF with --gif instead"]
