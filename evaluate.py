@@ -153,6 +153,35 @@ def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, spri
             "episodes": eps, "summary": summarise(eps)}
 
 
+COMPARED = ("max_height", "distance", "landing_force", "success")
+
+
+def compare(groups, episodes=20, seed=1000):
+    """Each group: policy files of one setting trained on different seeds. -> printed lines: every
+    group's median [min, max] over its files of the episode means, then each later group's paired
+    difference from the first, file by file in the order given (pair them by training seed)."""
+    if len(groups) < 2 or any(not g for g in groups):
+        raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
+    means = [[evaluate(path, episodes, seed)["summary"] for path in group] for group in groups]
+    lines = [f"{'':16s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit in
+                                   zip(COMPARED, (" [m]", " [m]", " [N]", "")))]
+
+    def row(label, values):  # values: per metric, one number per file
+        cells = []
+        for v, digits in zip(values, (3, 3, 0, 2)):
+            med, lo, hi = (f"{x:+.{digits}f}" for x in (np.median(v), min(v), max(v)))
+            cells.append(f"{med} [{lo}, {hi}]" if len(v) > 1 else med)
+        lines.append(f"{label:16s}" + "".join(f"{c:>26s}" for c in cells))
+    for i, group in enumerate(means):
+        row(f"group {i + 1} ({len(group)})", [[m[k]["mean"] for m in group] for k in COMPARED])
+    for i, group in enumerate(means[1:], 2):
+        if len(group) != len(means[0]):
+            raise ValueError(f"group {i} has {len(group)} files and group 1 {len(means[0])}: a paired "
+                             "difference needs one file per training seed in each")
+        row(f"group {i} - 1", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)] for k in COMPARED])
+    return lines
+
+
 def print_table(report):
     s = report["summary"]
     print(f"{report['task']} / {report['robot']} / stage {report['stage']}: "
@@ -173,7 +202,10 @@ def write_json(path, obj):
 def main(argv=None):
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `evaluate.py ... | head` ends quietly
     parser = argparse.ArgumentParser(description="Evaluate a stage-1 (.npz) or stage-2 (.pt) policy file.")
-    parser.add_argument("policy", help="policy file")
+    parser.add_argument("policy", nargs="?", help="policy file")
+    parser.add_argument("--compare", nargs="+", metavar="A,B,...", default=None,
+                        help="groups of policy files (comma-separated, one per training seed): medians over "
+                             "each group and the paired differences from the first")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")
@@ -191,6 +223,13 @@ def main(argv=None):
     try:
         if args.episodes <= 0:
             raise ValueError(f"--episodes must be positive, got {args.episodes}")
+        if args.compare:
+            groups = [[p for p in g.split(",") if p] for g in args.compare]
+            print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
+            print("\n".join(compare(groups, args.episodes, args.seed)))
+            return
+        if not args.policy:
+            raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
         if args.gui:
             return watch(args.policy, seed=args.seed, springs=springs)
         if args.gif:

@@ -1660,3 +1660,18 @@ def test_gui_without_a_display_is_a_one_line_error():
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == ["evaluate.py: error: --gui needs a display (DISPLAY is not set); on a "
                                                "machine without one, render a GIF with --gif instead"]
+
+
+def test_compare_reports_medians_and_paired_differences():
+    import evaluate
+    p = os.path.join(HERE, "results", "per_line")
+    a = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_springs", "jump_forward_springs")]
+    b = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_rigid", "jump_forward_rigid")]
+    h = {f: evaluate.evaluate(f, 1)["summary"]["max_height"]["mean"] for f in a + b}
+    lines = evaluate.compare([a, b], episodes=1)
+    assert len(lines) == 4 and lines[1].startswith("group 1 (2)") and lines[3].startswith("group 2 - 1")
+    diffs = [h[y] - h[x] for x, y in zip(a, b)]
+    assert lines[3].split()[4:7] == [f"{np.median(diffs):+.3f}", f"[{min(diffs):+.3f},", f"{max(diffs):+.3f}]"]
+    assert lines[2].split()[3] == f"{np.median([h[f] for f in b]):+.3f}"
+    with pytest.raises(ValueError, match="one file per training seed"):
+        evaluate.compare([a, b[:1]], episodes=1)
