@@ -303,6 +303,10 @@ def train(cfg):
         best_at = tuple(int(v) for v in ck["best_at"])
         print(f"resuming {run_dir} at {env_steps} env steps", flush=True)
     common.trim_progress(progress_path, PROGRESS_FIELDS, "env_steps", env_steps)
+    print(f"columns: R = sparse return of the perturbed policies (mean, max); eval = the policy itself on "
+          f"{cfg.eval_episodes} noisy episodes: height = highest trunk height (standing: "
+          f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success; select = the score on "
+          f"{cfg.select_episodes} fixed episodes, the best kept", flush=True)
 
     def current():  # the search to step next: the first unfinished restart, then the best one
         for c, search in enumerate(searches):
@@ -378,7 +382,7 @@ def train(cfg):
                                                             best_score=np.array(best_score), best_at=np.array(best_at),
                                                             **arrays))
             eta = wall / max(env_steps, 1) * max(cfg.max_env_steps - env_steps, 0)
-            ev = (f" | eval {row['eval_return']:.3f} h {row['max_height']:.3f} m d {row['distance']:+.3f} m "
+            ev = (f" | eval {row['eval_return']:.3f} height {row['max_height']:.3f} m d {row['distance']:+.3f} m "
                   f"ok {row['success']:.0%}") if eval_res else ""
             sel = f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_at[0]}:{best_at[1]})" \
                 if "select_return" in row else ""

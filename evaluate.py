@@ -186,6 +186,8 @@ def print_table(report):
     s = report["summary"]
     print(f"{report['task']} / {report['robot']} / stage {report['stage']}: "
           f"{len(report['episodes'])} episodes with observation noise")
+    print(f"max_height is the highest trunk height [m] (standing: {go1_env.STANDING_Z[report['robot']]:.2f} m); "
+          f"distance the forward travel [m]; landing_force [N]; std is the spread over the episodes")
     print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
     for key in SUMMARY_METRICS + ("return",):
         print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")

@@ -96,6 +96,7 @@ SOLVER_ITERATIONS = 30
 GRAVITY = 9.81  # [m/s^2]
 SETTLE_STEPS = 500  # 0.5 s at the homing pose before the episode's first step
 START_Z = 0.34  # [m] trunk height the robot is dropped from before settling
+STANDING_Z = {"springs": 0.328, "rigid": 0.309}  # [m] trunk height settled at the homing pose (measured)
 
 LEGS = ("FR", "FL", "RR", "RL")
 JOINT_NAMES = tuple(f"{leg}_{j}_joint" for leg in LEGS for j in ("hip", "thigh", "calf"))

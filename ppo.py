@@ -595,6 +595,11 @@ def train(cfg):
                 save_policy(policy_path, model, norm, cfg.task, cfg.robot,
                             config | {"selected_update": 0, "selected_score": best_score})
             save_checkpoint()  # a kill from here on resumes after the cloning
+        print(f"columns: err = action error against stage 1; R = mean episode return of the rollout, height = "
+              f"highest trunk height (standing: {go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, "
+              f"ok = success, over its episodes; std = exploration std; learn = the learner's share of the time; "
+              f"select = the mean policy's score on {cfg.select_episodes} fixed episodes", flush=True)
+        eta_t0, eta_steps0 = time.time(), env_steps  # the ETA from the PPO updates alone, not the cloning
         while True:
             budget = cfg.imitation_steps if phase == "imitation" else cfg.finetune_steps
             if early_stop(scores, cfg.patience):
@@ -690,9 +695,9 @@ def train(cfg):
             if best_score == -math.inf:  # nothing scored yet: policy.pt is the latest network
                 save_policy(policy_path, model, norm, cfg.task, cfg.robot, config)
             save_checkpoint()
-            eta = wall / max(env_steps, 1) * max(total_budget - env_steps, 0)
+            eta = (time.time() - eta_t0) / max(env_steps - eta_steps0, 1) * max(total_budget - env_steps, 0)
             print(f"upd {update:4d} {row['phase']:9s} | steps {env_steps:8d} | err {imit_err:.3f} | R {row['mean_return']:.3f} "
-                  f"h {row['max_height']:.3f} m d {row['distance']:+.3f} m ok {row['success']:.0%} | "
+                  f"height {row['max_height']:.3f} m d {row['distance']:+.3f} m ok {row['success']:.0%} | "
                   f"std {row['policy_std']:.2f} learn {row['learn_frac']:.0%}{selected} | {wall / 60:5.1f} min, "
                   f"ETA {eta / 60:5.1f} min", flush=True)
             if switch:
