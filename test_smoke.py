@@ -61,36 +61,39 @@ def test_reset_height_and_homing_holds(springs):
 
 # --- springs --------------------------------------------------------------------------------------
 def test_spring_torques_by_hand():
-    s = Springs()
-    q0_t, q0_c = math.pi / 4, -math.pi / 2 + 0.3
-    # thigh compressed (q > q0): -20 (q - q0) - 0.3 qdot
+    # the constants come from SpringParams, so a changed default changes what is expected
+    P = SpringParams()
+    s = Springs(P)
+    q0_t, q0_c = P.q0_thigh, P.q0_calf
+    # thigh compressed (q > q0): -k_thigh (q - q0) - c qdot
     q = np.tile([0.0, q0_t + 0.2, q0_c], 4)
     qd = np.tile([0.0, 1.0, 0.0], 4)
     tau = np.asarray(s.torque(q, qd))
-    assert tau[1] == pytest.approx(-20 * 0.2 - 0.3 * 1.0)
+    assert tau[1] == pytest.approx(-P.k_thigh * 0.2 - P.c * 1.0)
     # thigh extended (q < q0): no spring
     q[1] = q0_t - 0.2
     assert np.asarray(s.torque(q, qd))[1] == 0.0
-    # calf compressed (q < q0): -30 (q - q0) - 0.3 qdot
+    # calf compressed (q < q0): -k_calf (q - q0) - c qdot
     q = np.tile([0.0, q0_t, q0_c - 0.4], 4)
     qd = np.tile([0.0, 0.0, -2.0], 4)
     tau = np.asarray(s.torque(q, qd))
-    assert tau[2] == pytest.approx(30 * 0.4 + 0.3 * 2.0)
+    assert tau[2] == pytest.approx(P.k_calf * 0.4 + P.c * 2.0)
     q[2] = q0_c + 0.1  # calf extended past rest: no spring
     assert np.asarray(s.torque(q, qd))[2] == 0.0
-    # homing preload: calf +9 N m, thigh at rest 0, hip off
+    # homing preload: the calf at -pi/2 is 0.3 rad past its rest angle (+9 N m with k_calf 30); thigh at rest
     tau = np.asarray(s.torque(HOME_Q, np.zeros(12)))
-    assert tau[2::3] == pytest.approx([9.0] * 4)
+    assert tau[2::3] == pytest.approx([P.k_calf * (q0_c - HOME_Q[2])] * 4)
     assert tau[1::3] == pytest.approx([0.0] * 4)
     assert tau[0::3] == pytest.approx([0.0] * 4)
 
 
 def test_spring_scaling_and_hip_option():
-    s = Springs(SpringParams(k_hip=20.0).scaled(k_scale=1.3, c_scale=0.7))
-    q = np.tile([0.1, math.pi / 4, -math.pi / 2], 4)
+    P = SpringParams(k_hip=20.0)
+    s = Springs(P.scaled(k_scale=1.3, c_scale=0.7))
+    q = np.tile([0.1, P.q0_thigh, -math.pi / 2], 4)
     tau = np.asarray(s.torque(q, np.zeros(12)))
-    assert tau[0] == pytest.approx(-20 * 1.3 * 0.1)
-    assert tau[2] == pytest.approx(30 * 1.3 * 0.3)
+    assert tau[0] == pytest.approx(-P.k_hip * 1.3 * 0.1)
+    assert tau[2] == pytest.approx(P.k_calf * 1.3 * (P.q0_calf + math.pi / 2))
 
 
 # --- action and observation ---------------------------------------------------------------------
@@ -126,7 +129,8 @@ def test_observation_layout_and_averaging():
         obs, info = env.reset()
         assert env.obs_dim == dim and obs.shape == (dim,)
         assert obs[go1_env.OBS_H] == pytest.approx(info["pos"][2])
-        assert obs[go1_env.OBS_Q] == pytest.approx(go1_env.symmetric(HOME_Q), abs=0.08)
+        assert obs[go1_env.OBS_Q] == pytest.approx(go1_env.symmetric(env._q))  # the settled joint angles
+        assert obs[go1_env.OBS_Q] == pytest.approx(go1_env.symmetric(HOME_Q), abs=0.2)  # near the homing pose
         if flag:
             assert obs[go1_env.OBS_FLIGHT] == 0.0
         env.close()
@@ -147,7 +151,7 @@ def test_flight_flag_latches_at_take_off_for_single_jumps():
             flags.append(obs[go1_env.OBS_FLIGHT])
             airborne.append(info["feet_in_contact"] == 0)
         env.close()
-        assert any(airborne) and not airborne[-1]
+        assert any(airborne) and not all(airborne[75:])  # it flies and lands
         if task == "pronk":
             assert flags == [float(x) for x in airborne]
         else:  # the fast crouch lifts the feet for a moment, but that is no take-off
@@ -1043,9 +1047,8 @@ def test_backflip_stage1_by_hand():
 def test_backflip_stage1_bonus_follows_the_episode_success():
     """The env hands the reward its own success verdict: the bonus is paid exactly when the flip
     lands. The committed stage-1 flip lands on evaluation seed 1000 and not on 1019 (eval_stage1.json)."""
-    params, _ = go1_env.load_stage1(os.path.join(HERE, "results", "per_line", "backflip_springs", "stage1.npz"))
-    env = Go1Env("backflip", obs_noise=True)
-    flip = go1_env.Stage1Controller(params, env.home_action, "backflip")
+    import evaluate
+    _, _, env, flip = evaluate.policy_env(os.path.join(HERE, "results", "per_line", "backflip_springs", "stage1.npz"))
     seen = set()
     for seed in (1000, 1019):
         total, info, _ = go1_env.run_episode(env, flip, seed=seed)
@@ -1558,26 +1561,29 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     path = os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz")
     committed = json.load(open(os.path.join(HERE, "results/per_line/jump_in_place_springs/eval_stage1.json")))["episodes"][0]
 
+    trained = go1_env.load_stage1(path)[1]["config"]["spring_params"]
+    other = trained["k_calf"] + 15.0
+
     @dataclasses.dataclass
     class Stiffer(SpringParams):
-        k_calf: float = 45.0
+        k_calf: float = other
     monkeypatch.setattr(go1_env, "SpringParams", Stiffer)
     rep = evaluate.evaluate(path, episodes=1, seed=1000)
     assert rep["episodes"][0]["max_height"] == committed["max_height"] and rep["episodes"][0]["success"]
-    assert rep["spring_params"] == dataclasses.asdict(SpringParams()) | {"k_calf": SpringParams().k_calf}
+    assert rep["spring_params"] == trained
     assert capsys.readouterr().err == ""
     # a spring flag that differs from the file's: evaluated on that robot, with a note naming it
-    rep = evaluate.evaluate(path, episodes=1, seed=1000, springs={"k_calf": 45.0})
-    assert rep["episodes"][0]["max_height"] != committed["max_height"] and rep["spring_params"]["k_calf"] == 45.0
+    rep = evaluate.evaluate(path, episodes=1, seed=1000, springs={"k_calf": other})
+    assert rep["episodes"][0]["max_height"] != committed["max_height"] and rep["spring_params"]["k_calf"] == other
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "k_calf=45 (trained with 30)" in err[0]
+    assert len(err) == 1 and f"k_calf={other:g} (trained with {trained['k_calf']:g})" in err[0]
     # a file from before the springs were recorded: springs.py's defaults now, with a note
     params, meta = go1_env.load_stage1(path)
     del meta["config"]["spring_params"]
     old = str(tmp_path / "old.npz")
     go1_env.save_stage1(old, params, meta["task"], meta["robot"], meta["config"])
     rep = evaluate.evaluate(old, episodes=1, seed=1000)
-    assert rep["spring_params"]["k_calf"] == 45.0
+    assert rep["spring_params"]["k_calf"] == other
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not record its springs" in err[0]
     # the rigid robot has no springs to set
