@@ -135,7 +135,7 @@ def acceptance(data):
             med[robot] = two
             check(f"{name}, stage 2 {word}: median over seeds", f">= {floor:.2f} m", two, lambda v, f=floor: v >= f,
                   metres, median)
-            check(f"{name}, stage 2 {word}: worst seed", f">= {0.9 * floor:.2f} m", two,
+            check(f"{name}, stage 2 {word}: worst seed", f">= {0.9 * floor:.3f} m", two,
                   lambda v, f=floor: v >= 0.9 * f, metres, worst)
             check(f"{name}, stage 2 success: worst seed", ">= 90 %", per_seed(data, name, "stage2", "success"),
                   lambda v: v >= 0.9, rate, worst)
@@ -144,7 +144,7 @@ def acceptance(data):
                   lambda v: f"{v:+.3f} m (the smallest gain)", worst)
             if task == "jump_in_place":
                 drift = {s: abs(v) for s, v in per_seed(data, name, "stage2", "distance").items()}
-                check(f"{name}, stage 2 |distance|: worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres, best)
+                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres, best)
         both = {s: (med["springs"][s], med["rigid"][s]) for s in med["springs"] if s in med["rigid"]}
         check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{gain:.0%}", both,
               lambda v, g=gain: v is not None and v >= g, lambda v: "-" if v is None else percent(v), ratio_of_medians)

@@ -134,7 +134,8 @@ fi
 evaluate() {  # evaluate POLICY JSON [flags]: skipped where the JSON is newer than the policy
   local f=$1 json=$2; shift 2
   if [ ! -f "$f" ] || [ "$json" -nt "$f" ]; then return 0; fi
-  local log="$RUN/eval/$(echo "${json#"$RESULTS_DIR"/}" | tr / _).log"
+  local rel=${json#"$RESULTS_DIR"/}
+  local log="$RUN/eval/$(echo "${rel%.json}" | tr / _).log"
   in_slot "$log" python evaluate.py "$f" --json "$json" "$@"
 }
 if want eval; then
