@@ -103,21 +103,38 @@ train() {
   done
 }
 
-if want stage1; then  # ARS from the sparse reward; the longest runs first
-  for line in "pronk springs" "jump_forward springs" "jump_forward rigid" "jump_in_place springs" \
-              "jump_in_place rigid" "backflip springs" "backflip rigid"; do
-    set -- $line
-    train 1 "$1_$2" "$1" "$2"  # the rigid back-flip: stage 1 only, the paper's "hardly possible"
-  done
+# --- the lines: task_robot; the rigid back-flip is stage 1 only (the paper: "hardly realized") -------
+STAGE1_LINES="pronk_springs jump_forward_springs jump_forward_rigid jump_in_place_springs jump_in_place_rigid
+  backflip_springs backflip_rigid"  # the longest first
+STAGE2_LINES="jump_forward_springs jump_forward_rigid jump_in_place_springs jump_in_place_rigid pronk_springs
+  backflip_springs"
+minutes() {  # minutes N LINES...: about how long the recipes' budgets of these runs take here
+  if [ "$SMOKE" = 1 ] || [ $# -le 1 ]; then echo 0; return; fi
+  python -c 'import sys, ars, ppo
+slots, seeds, n, lines = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], sys.argv[4:]
+# measured here, two runs at a time: ARS about 1,300 environment steps/s per run, PPO about 950
+secs = [ars.RECIPES[t]["max_env_steps"] / 1300 if n == "1" else
+        sum(ppo.RECIPES[t][k] for k in ("bc_steps", "imitation_steps", "finetune_steps")) / 950
+        for t in (line.rsplit("_", 1)[0] for line in lines)]
+print(round(seeds * sum(secs) / min(slots, len(lines) * seeds) / 60))' "$SLOTS" "$(echo $SEEDS | wc -w)" "$@"
+}
+chosen() { local line; for line in "$@"; do if motion "$line"; then echo "$line"; fi; done; }  # what MOTIONS picks
+train_lines() {  # train_lines N LINES...: stage N of every line MOTIONS selects, for every seed
+  local n=$1 chosen now later=0 line; shift
+  chosen=($(chosen "$@"))
+  now=$(minutes "$n" "${chosen[@]}")
+  if [ "$n" = 1 ] && want stage2; then later=$(minutes 2 $(chosen $STAGE2_LINES)); fi
+  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, at most about $now min at the recipes' budgets" \
+    "(the chain's training: about $((now + later)) min left)"
+  for line in "${chosen[@]}"; do train "$n" "$line" "${line%_*}" "${line##*_}"; done
+}
+if want stage1; then  # ARS from the sparse reward
+  train_lines 1 $STAGE1_LINES
   wait_runs
   section_took stage1
 fi
 if want stage2; then  # PPO warm-started from the stage-1 file
-  for line in "jump_forward springs" "jump_forward rigid" "jump_in_place springs" "jump_in_place rigid" \
-              "pronk springs" "backflip springs"; do
-    set -- $line
-    train 2 "$1_$2" "$1" "$2"
-  done
+  train_lines 2 $STAGE2_LINES
   wait_runs
   section_took stage2
 fi
