@@ -2,6 +2,7 @@
 
     python -m pytest -q test_smoke.py       # a few minutes on two cores
 """
+import dataclasses
 import json
 import math
 import os
@@ -1681,3 +1682,23 @@ def test_compare_reports_medians_and_paired_differences():
     assert lines[2].split()[3] == f"{np.median([h[f] for f in b]):+.3f}"
     with pytest.raises(ValueError, match="one file per training seed"):
         evaluate.compare([a, b[:1]], episodes=1)
+
+
+def test_the_committed_runs_of_a_task_share_one_recipe():
+    # every committed config of one task and stage agrees on every setting but the robot (its springs
+    # included), the seed and the file paths; the springs robot is springs.py's own in every run
+    import glob
+    robot_keys = {"robot", "spring_params", "k_hip", "k_thigh", "k_calf", "spring_damping"}
+    groups = {}
+    for path in glob.glob(os.path.join(HERE, "results", "*", "seed*", "stage*_config.json")):
+        c = json.load(open(path))
+        if c["robot"] == "springs":
+            assert c["spring_params"] == dataclasses.asdict(SpringParams()), path
+        setting = {k: v for k, v in c.items() if k not in robot_keys | {"seed", "run_dir", "init"}}
+        groups.setdefault((c["task"], c["randomize"], os.path.basename(path)), []).append((path, setting))
+    assert groups, "no committed recipe runs"
+    for key, runs in groups.items():
+        for path, setting in runs[1:]:
+            first_path, first = runs[0]
+            assert setting == first, (key, path, first_path, {k for k in set(setting) | set(first)
+                                                              if setting.get(k) != first.get(k)})
