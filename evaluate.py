@@ -156,13 +156,16 @@ def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, spri
 COMPARED = ("max_height", "distance", "landing_force", "success")
 
 
-def compare(groups, episodes=20, seed=1000):
+def compare(groups, episodes=20, seed=1000, **kw):
     """Each group: policy files of one setting trained on different seeds. -> printed lines: every
     group's median [min, max] over its files of the episode means, then each later group's paired
     difference from the first, file by file in the order given (pair them by training seed)."""
     if len(groups) < 2 or any(not g for g in groups):
         raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
-    means = [[evaluate(path, episodes, seed)["summary"] for path in group] for group in groups]
+    if any(len(g) != len(groups[0]) for g in groups):
+        raise ValueError(f"the groups have {', '.join(str(len(g)) for g in groups)} files: a paired difference "
+                         "needs one file per training seed in each")
+    means = [[evaluate(path, episodes, seed, **kw)["summary"] for path in group] for group in groups]
     lines = [f"{'':16s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit in
                                    zip(COMPARED, (" [m]", " [m]", " [N]", "")))]
 
@@ -175,9 +178,6 @@ def compare(groups, episodes=20, seed=1000):
     for i, group in enumerate(means):
         row(f"group {i + 1} ({len(group)})", [[m[k]["mean"] for m in group] for k in COMPARED])
     for i, group in enumerate(means[1:], 2):
-        if len(group) != len(means[0]):
-            raise ValueError(f"group {i} has {len(group)} files and group 1 {len(means[0])}: a paired "
-                             "difference needs one file per training seed in each")
         row(f"group {i} - 1", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)] for k in COMPARED])
     return lines
 
@@ -228,7 +228,8 @@ def main(argv=None):
         if args.compare:
             groups = [[p for p in g.split(",") if p] for g in args.compare]
             print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
-            print("\n".join(compare(groups, args.episodes, args.seed)))
+            print("\n".join(compare(groups, args.episodes, args.seed, obs_noise=not args.no_noise,
+                                     randomize=args.randomize, springs=springs)))
             return
         if not args.policy:
             raise ValueError("give a policy file (or --compare GROUP GROUP ...)")

@@ -12,6 +12,7 @@ import argparse
 import csv
 import glob
 import json
+import math
 import os
 import re
 import sys
@@ -78,8 +79,11 @@ def per_seed(data, name, stage, key, rand=False):
     out = {}
     for seed, entry in (data.get(name) or {}).items():
         rep = entry[("rand_" if rand else "") + stage]
-        if rep:
-            out[seed] = rep["summary"][key]["mean"] if key in rep["summary"] else pronk_stats(rep["episodes"])[key]
+        if rep and key in rep["summary"]:
+            out[seed] = rep["summary"][key]["mean"]
+        elif rep:  # a seed without the jumps to measure fails the check, it is not missing
+            value = pronk_stats(rep["episodes"])[key]
+            out[seed] = value if value is not None else math.inf if key == "apex_spread" else 0.0
     return out
 
 
@@ -124,7 +128,7 @@ def acceptance(data):
         shown_value = "-" if value is None else shown(value) + ("" if len(have) == 3 else f" ({len(have)} of 3 seeds)")
         rows.append((what, target, shown_value, None if len(have) < 3 else bool(ok(value))))
 
-    median, worst, best = (lambda v: float(np.median(v))), min, max
+    median, worst, largest = (lambda v: float(np.median(v))), min, max
     for task, key, floors, gain in (("jump_in_place", "max_height", (1.15, 1.00), 0.10),
                                     ("jump_forward", "distance", (1.20, 1.00), 0.15)):
         word = key.replace("_", " ")
@@ -144,14 +148,14 @@ def acceptance(data):
                   lambda v: f"{v:+.3f} m (the smallest gain)", worst)
             if task == "jump_in_place":
                 drift = {s: abs(v) for s, v in per_seed(data, name, "stage2", "distance").items()}
-                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres, best)
+                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres, largest)
         both = {s: (med["springs"][s], med["rigid"][s]) for s in med["springs"] if s in med["rigid"]}
         check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{gain:.0%}", both,
               lambda v, g=gain: v is not None and v >= g, lambda v: "-" if v is None else percent(v), ratio_of_medians)
     for key, what, target, ok, shown, combine in (
             ("jumps", "jumps in 6 s", ">= 5", lambda v: v >= 5, lambda v: f"{v:.1f}", worst),
             ("travel", "travel per jump", ">= 0.25 m", lambda v: v >= 0.25, metres, worst),
-            ("apex_spread", "apex spread, jumps 3+", "<= 0.03 m", lambda v: v <= 0.03, metres, best),
+            ("apex_spread", "apex spread, jumps 3+", "<= 0.03 m", lambda v: v <= 0.03, metres, largest),
             ("success", "success", ">= 90 %", lambda v: v >= 0.9, rate, worst)):
         check(f"pronk_springs, stage 2 {what}: worst seed", target, per_seed(data, "pronk_springs", "stage2", key),
               ok, shown, combine)
@@ -196,8 +200,8 @@ def results_md(data):
                      ("landing_force", "{:.0f}".format), ("success", "{:.0%}".format))]
             cols += [f"{paper[k][0]:.3f}" if k in paper else "-" for k in ("max_height", "distance")]
             lines.append(f"| {name} | {stage[-1]} | {len(reps)} | {' | '.join(cols)} |")
-    lines += ["", "Each seed (mean ± std over its evaluation episodes; flight distance, travel per jump and apex "
-              "spread of jumps 3+ for the pronk and the back-flip):", "",
+    lines += ["", "Each seed (mean ± std over its evaluation episodes; for the pronk and the back-flip also the "
+              "travel per jump and the apex spread of jumps 3+):", "",
               "| motion | seed | stage | max height [m] | distance [m] | landing force [N] | jumps | "
               "travel per jump [m] | apex spread [m] | success |", "|---|---|---|---|---|---|---|---|---|---|"]
     for name, seeds in data.items():
@@ -234,14 +238,14 @@ RAND_ROWS = (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),
              ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2"))
 
 
-def randomised(data):
-    """-> {task: [(label, evaluation)]}: the paper's Fig. 7 policies of the first seed on randomised robots."""
+def randomised(data, seed=1):
+    """-> {task: [(label, evaluation)]}: the paper's Fig. 7 policies of one training seed on randomised robots."""
     out = {}
     for task in ("jump_in_place", "jump_forward"):
         rows = []
         for label, suffix, key in RAND_ROWS:
-            seeds = data.get(f"{task}_springs{suffix}") or {}
-            rep = seeds[min(seeds)][key] if seeds else None
+            entry = (data.get(f"{task}_springs{suffix}") or {}).get(seed)
+            rep = entry[key] if entry else None
             if rep:
                 rows.append((label, rep))
         if rows:
@@ -254,7 +258,7 @@ def randomised_md(data):
     if not table:
         return []
     lines = ["", "Randomised robots (paper Table II ranges, a new robot every episode, 50 episodes on seeds "
-             "5000-5049; Fig. 7), first training seed: ARS and ARS+DRL were trained on the nominal robot, ARS-r and "
+             "5000-5049; Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal robot, ARS-r and "
              "ARS+DRL-r on randomised ones.", "",
              "| motion | policy | success | max height [m] | distance [m] |", "|---|---|---|---|---|"]
     for task, rows in table.items():

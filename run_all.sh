@@ -19,14 +19,24 @@ cd "$(dirname "$0")"
 
 SMOKE=${SMOKE:-0}
 DRY_RUN=${DRY_RUN:-0}
-SEEDS=${SEEDS:-1}
-for s in $SEEDS; do
+set -f; seeds=(${SEEDS-1}); set +f  # split on spaces, no wildcards
+if [ ${#seeds[@]} = 0 ]; then echo "run_all.sh: SEEDS is empty; give positive integers, e.g. SEEDS=\"1 2 3\"" >&2; exit 2; fi
+for s in "${seeds[@]}"; do
   [[ "$s" =~ ^[1-9][0-9]*$ ]] || { echo "run_all.sh: SEEDS must be positive integers, got '$s'" >&2; exit 2; }
+  [[ " ${seen-} " != *" $s "* ]] || { echo "run_all.sh: SEEDS names seed $s twice" >&2; exit 2; }
+  seen="${seen-} $s"
 done
+SEEDS="${seeds[*]}"
 RUN=${RUN:-runs/$(date +%Y%m%d_%H%M%S)}
 RESULTS_DIR=${RESULTS_DIR:-$RUN/results}
 STAGES=${STAGES:-"stage1 stage2 eval report"}
 MOTIONS=${MOTIONS:-all}
+ALL_MOTIONS="jump_in_place_springs jump_in_place_rigid jump_forward_springs jump_forward_rigid pronk_springs
+  backflip_springs backflip_rigid"
+for m in $MOTIONS; do
+  [[ "$m" = all || " $(echo $ALL_MOTIONS) " == *" ${m%_rand} "* ]] || {
+    echo "run_all.sh: unknown motion '$m' in MOTIONS; choose from: $(echo $ALL_MOTIONS)" >&2; exit 2; }
+done
 EVAL_EPISODES=20 EVAL_SEED=1000  # evaluation seeds 1000..1019 and 5000..5049: never used in training
 RAND_EPISODES=50 RAND_SEED=5000
 if [ "$SMOKE" = 1 ]; then EVAL_EPISODES=1 RAND_EPISODES=1; fi
@@ -43,10 +53,19 @@ section_took() {
 # --- at most $SLOTS runs at a time, in the background, each with its log ----------------------------
 SLOTS=${SLOTS:-$(nproc)}  # one run per core: a run is the same for any number of workers
 failed_runs=0
-free_slot() { while [ "$(jobs -rp | wc -l)" -ge "$SLOTS" ]; do wait -n || failed_runs=1; done; }
+pids=()  # the background runs; each is waited for by its pid, so that no failure goes unseen
+reap() {
+  local pid alive=()
+  for pid in "${pids[@]}"; do
+    if kill -0 "$pid" 2>/dev/null; then alive+=("$pid"); else wait "$pid" || failed_runs=1; fi
+  done
+  pids=("${alive[@]}")
+}
+free_slot() { reap; while [ ${#pids[@]} -ge "$SLOTS" ]; do sleep 1; reap; done; }
 wait_runs() {
   local pid
-  for pid in $(jobs -p); do wait "$pid" || failed_runs=1; done
+  for pid in "${pids[@]}"; do wait "$pid" || failed_runs=1; done
+  pids=()
   [ "$failed_runs" = 0 ] || { echo "a run failed (its log is named above)"; exit 1; }
 }
 trap 'kill $(jobs -p) 2>/dev/null || true' EXIT  # an interrupted chain takes its runs with it
@@ -66,6 +85,7 @@ in_slot() {  # in_slot LOG CMD...: CMD in the background once a slot is free; it
   [ "$DRY_RUN" = 1 ] && return
   free_slot
   ( logged "$log" "$@" || { echo "! failed: $*"; tail -n 3 "$log"; exit 1; }; cat "$log" ) &
+  pids+=($!)
 }
 
 # --- training: `train N MOTION TASK ROBOT [flags]` runs stage N for every seed in $SEEDS -----------
@@ -98,13 +118,14 @@ train() {
       copy "$dir/stage$n/progress.csv" "$out/stage${n}_progress.csv"
       copy "$dir/stage$n/config.json" "$out/stage${n}_config.json"
       copy "$dir/stage$n/policy.$ext" "$out/stage$n.$ext"  # last: its presence marks the run done
-      echo "  $name seed $seed stage $n took $((SECONDS - t0)) s: $(tail -n 2 "$dir/stage$n.log" | head -n 1)"
+      echo "  $name seed $seed stage $n took $((SECONDS - t0)) s: $(tail -n 1 "$dir/stage$n.log")"
     ) &
+    pids+=($!)
   done
 }
 
 # --- the lines: task_robot; the rigid back-flip is stage 1 only (the paper: "hardly realized") -------
-STAGE1_LINES="pronk_springs jump_forward_springs jump_forward_rigid jump_in_place_springs jump_in_place_rigid
+STAGE1_LINES="jump_in_place_springs jump_in_place_rigid pronk_springs jump_forward_springs jump_forward_rigid
   backflip_springs backflip_rigid"  # the longest first
 STAGE2_LINES="jump_forward_springs jump_forward_rigid jump_in_place_springs jump_in_place_rigid pronk_springs
   backflip_springs"
@@ -124,7 +145,7 @@ train_lines() {  # train_lines N LINES...: stage N of every line MOTIONS selects
   chosen=($(chosen "$@"))
   now=$(minutes "$n" "${chosen[@]}")
   if [ "$n" = 1 ] && want stage2; then later=$(minutes 2 $(chosen $STAGE2_LINES)); fi
-  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, at most about $now min at the recipes' budgets" \
+  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, about $now min at the recipes' budgets" \
     "(the chain's training: about $((now + later)) min left)"
   for line in "${chosen[@]}"; do train "$n" "$line" "${line%_*}" "${line##*_}"; done
 }
@@ -156,15 +177,18 @@ evaluate() {  # evaluate POLICY JSON [flags]: skipped where the JSON is newer th
   in_slot "$log" python evaluate.py "$f" --json "$json" "$@"
 }
 if want eval; then
-  mkdir -p "$RUN/eval"
-  for d in "$RESULTS_DIR"/*/seed*/; do
-    d=${d%/}
-    for stage in stage1.npz stage2.pt; do
-      evaluate "$d/$stage" "$d/eval_${stage%.*}.json" --episodes "$EVAL_EPISODES" --seed "$EVAL_SEED"
-      if [[ "$d" == */jump_*_springs* ]]; then
-        evaluate "$d/$stage" "$d/eval_${stage%.*}_rand.json" --randomize --episodes "$RAND_EPISODES" \
-          --seed "$RAND_SEED"
-      fi
+  [ "$DRY_RUN" = 1 ] || mkdir -p "$RUN/eval"
+  for name in $(ls "$RESULTS_DIR" 2>/dev/null); do
+    motion "$name" || continue
+    for seed in $SEEDS; do
+      d="$RESULTS_DIR/$name/seed$seed"
+      for stage in stage1.npz stage2.pt; do
+        evaluate "$d/$stage" "$d/eval_${stage%.*}.json" --episodes "$EVAL_EPISODES" --seed "$EVAL_SEED"
+        if [[ "$name" == jump_*_springs* ]]; then
+          evaluate "$d/$stage" "$d/eval_${stage%.*}_rand.json" --randomize --episodes "$RAND_EPISODES" \
+            --seed "$RAND_SEED"
+        fi
+      done
     done
   done
   wait_runs
@@ -173,11 +197,11 @@ fi
 
 # --- report: RESULTS.md, figures, and a GIF per motion of its first seed's better stage ------------
 if want report; then
-  mkdir -p "$RUN/eval" "$RESULTS_DIR/figures"
+  [ "$DRY_RUN" = 1 ] || mkdir -p "$RUN/eval" "$RESULTS_DIR/figures"
   first=${SEEDS%% *}
-  for d in "$RESULTS_DIR"/*/seed"$first"/; do
-    [ -d "$d" ] || continue
-    name=$(basename "$(dirname "$d")")
+  for name in $(ls "$RESULTS_DIR" 2>/dev/null); do
+    d="$RESULTS_DIR/$name/seed$first"
+    if ! motion "$name" || [ ! -d "$d" ]; then continue; fi
     f=$(python report.py --better-stage "$d")
     if [ -n "$f" ]; then
       in_slot "$RUN/eval/${name}_gif.log" python evaluate.py "$f" --seed "$EVAL_SEED" \

@@ -776,9 +776,18 @@ def test_run_all_smoke(tmp_path):
     assert not list(res.glob("*.tmp"))
 
 
+CHAIN_VARS = ("SEEDS", "MOTIONS", "STAGES", "RUN", "RESULTS_DIR", "SMOKE", "DRY_RUN", "SLOTS")
+
+
+def _chain(**env):
+    """run_all.sh with only these of its variables set (none inherited from the caller)"""
+    clean = {k: v for k, v in os.environ.items() if k not in CHAIN_VARS}
+    return subprocess.run(["bash", "run_all.sh"], cwd=HERE, capture_output=True, text=True, timeout=120,
+                          env=clean | env)
+
+
 def _chain_commands(**env):
-    out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, capture_output=True, text=True, timeout=60,
-                         env=dict(os.environ, DRY_RUN="1", SMOKE="1", RUN="R", **env))
+    out = _chain(DRY_RUN="1", SMOKE="1", RUN="runs/never-made", **env)
     assert out.returncode == 0, out.stderr
     return [line[2:] for line in out.stdout.splitlines() if line.startswith("+ python")]
 
@@ -808,14 +817,18 @@ def test_the_recipe_table_is_the_only_source_of_settings():
 
 
 def test_a_bad_seeds_value_stops_the_chain_before_anything_runs(tmp_path):
-    for bad in ("1 x", "0", "1,2", "-1", "2.5"):
-        out = subprocess.run(["bash", "run_all.sh"], cwd=HERE, capture_output=True, text=True, timeout=60,
-                             env=dict(os.environ, SEEDS=bad, RUN=str(tmp_path / "run")))
+    # DRY_RUN: were the check broken, nothing would train either
+    for bad, says in (("1 x", "SEEDS must be positive integers, got 'x'"), ("0", "got '0'"), ("1,2", "got '1,2'"),
+                      ("-1", "got '-1'"), ("2.5", "got '2.5'"), ("1 *", "got '*'"), ("1 2 1", "names seed 1 twice"),
+                      (" ", "SEEDS is empty")):
+        out = _chain(SEEDS=bad, RUN=str(tmp_path / "run"), DRY_RUN="1")
         assert out.returncode == 2 and out.stdout == "", bad
-        assert out.stderr.strip().splitlines() == [f"run_all.sh: SEEDS must be positive integers, got "
-                                                   f"'{bad.split()[-1] if bad == '1 x' else bad.split()[0]}'"]
+        assert len(out.stderr.strip().splitlines()) == 1 and says in out.stderr, (bad, out.stderr)
         assert not (tmp_path / "run").exists()
-    assert len(_chain_commands(SEEDS="3")) == 13
+    out = _chain(MOTIONS="jump_in_place_springs jump_sideways", RUN=str(tmp_path / "run"), DRY_RUN="1")
+    assert out.returncode == 2 and "unknown motion 'jump_sideways'" in out.stderr and out.stdout == ""
+    assert len(_chain_commands(SEEDS=" 3 ")) == 13 and len(_chain_commands(MOTIONS="jump_in_place_springs_rand")) == 0
+    assert not os.path.exists(os.path.join(HERE, "runs", "never-made"))
 
 
 def test_results_targets_are_checked_over_seeds(tmp_path):
@@ -859,6 +872,27 @@ def test_results_targets_are_checked_over_seeds(tmp_path):
     assert r["jump_in_place_springs, stage 2 max height: median over seeds"] == ("-", None)
     assert "| jump_in_place_rigid, stage 2 max height: median over seeds | >= 1.00 m | - | - |" in "\n".join(
         report.acceptance_md(data))
+    # the pronk, the back-flip and the jump-in-place drift, over three hand-set seeds
+    for name in ("pronk_springs", "backflip_springs", "jump_in_place_springs"):
+        rep = json.load(open(os.path.join(src, name, "eval_stage2.json")))
+        data[name] = {seed: {"stage1": None, "stage2": json.loads(json.dumps(rep)), "rand_stage1": None,
+                             "rand_stage2": None} for seed in (1, 2, 3)}
+    for seed, rate in zip((1, 2, 3), (0.95, 0.80, 0.65)):
+        data["backflip_springs"][seed]["stage2"]["summary"]["success"]["mean"] = rate
+    for seed, drift in zip((1, 2, 3), (0.05, -0.25, 0.1)):
+        data["jump_in_place_springs"][seed]["stage2"]["summary"]["distance"]["mean"] = drift
+    r = rows()
+    assert r["backflip_springs, stage 2 flips landed: median seed"] == ("80%", True)
+    assert r["backflip_springs, stage 2 flips landed: worst seed"] == ("65%", True)
+    assert r["jump_in_place_springs, stage 2 abs(distance): worst seed"] == ("0.250 m", False)
+    assert r["pronk_springs, stage 2 jumps in 6 s: worst seed"][1] is True
+    assert r["pronk_springs, stage 2 apex spread, jumps 3+: worst seed"][1] is True
+    # a pronk seed that never jumps fails its rows rather than going unchecked
+    for e in data["pronk_springs"][2]["stage2"]["episodes"]:
+        e["jump_distances"], e["apex_heights"] = [], []
+    r = rows()
+    assert r["pronk_springs, stage 2 travel per jump: worst seed"] == ("0.000 m", False)
+    assert r["pronk_springs, stage 2 apex spread, jumps 3+: worst seed"][1] is False
 
 
 # --- reliability: kills, determinism, dead workers, bad input ------------------------------------------
@@ -1672,14 +1706,16 @@ def test_gui_without_a_display_is_a_one_line_error():
 def test_compare_reports_medians_and_paired_differences():
     import evaluate
     p = os.path.join(HERE, "results", "per_line")
-    a = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_springs", "jump_forward_springs")]
-    b = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_rigid", "jump_forward_rigid")]
+    # three files a group, so that a median is not a mean
+    a = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_springs", "jump_forward_springs", "backflip_springs")]
+    b = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_rigid", "jump_forward_rigid", "backflip_rigid")]
     h = {f: evaluate.evaluate(f, 1)["summary"]["max_height"]["mean"] for f in a + b}
     lines = evaluate.compare([a, b], episodes=1)
-    assert len(lines) == 4 and lines[1].startswith("group 1 (2)") and lines[3].startswith("group 2 - 1")
+    assert len(lines) == 4 and lines[1].startswith("group 1 (3)") and lines[3].startswith("group 2 - 1")
     diffs = [h[y] - h[x] for x, y in zip(a, b)]
     assert lines[3].split()[4:7] == [f"{np.median(diffs):+.3f}", f"[{min(diffs):+.3f},", f"{max(diffs):+.3f}]"]
     assert lines[2].split()[3] == f"{np.median([h[f] for f in b]):+.3f}"
+    assert np.median(diffs) != np.mean(diffs)
     with pytest.raises(ValueError, match="one file per training seed"):
         evaluate.compare([a, b[:1]], episodes=1)
 
