@@ -51,7 +51,7 @@ from go1_env import OBS_DIM, ACT_DIM, Go1Env, Stage1Controller, check_task
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
               restarts=3, restart_frac=0.15)
 RECIPES = {
-    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # a single 3 M search: 0.87-0.95 m, 1.8 M: 0.65 m
+    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # springs seeds 1-3: 0.69 / 0.86 / 0.95 m (1.8 M: 0.65 m)
     "jump_forward": SEARCH | dict(max_env_steps=1_800_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
     "backflip": SEARCH | dict(max_env_steps=1_800_000),
