@@ -49,9 +49,9 @@ from go1_env import OBS_DIM, ACT_DIM, Go1Env, Stage1Controller, check_task
 # the budget: one search's outcome depends much on its seed (jump forward with springs: 0.19 m to
 # 0.86 m over seeds), and its score after 0.3 M steps already ranks the seeds as after 1.2 M.
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
-              restarts=3, restart_frac=0.15)
+              restarts=6, restart_frac=0.1)
 RECIPES = {
-    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # springs seeds 1-3: 0.69 / 0.86 / 0.95 m (1.8 M: 0.65 m)
+    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # 3 restarts of 15 %: springs seeds 1-3 0.69 / 0.86 / 0.95 m
     "jump_forward": SEARCH | dict(max_env_steps=1_800_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
     "backflip": SEARCH | dict(max_env_steps=1_800_000),
