@@ -12,7 +12,7 @@ The algorithm, one iteration j:
     theta <- theta + alpha / (b sigma_R) sum_top (r_k+ - r_k-) delta_k
     update (mu, sigma) with every state visited in the iteration
 
-Paper symbols -> names here: N n_directions, b n_top, alpha step_size, nu delta_std,
+The ARS paper's symbols -> names here: N n_directions, b n_top, alpha step_size, nu delta_std,
 theta (W, b) or (W1, b1, W2, b2) for --policy mlp, mu / sigma obs_mean / obs_std.
 
     python ars.py --task jump_in_place --robot springs --seed 1
@@ -43,8 +43,8 @@ from go1_env import OBS_DIM, ACT_DIM, Go1Env, Stage1Controller, check_task
 
 # --- the recipe: one entry per task, the same for both robots and every seed --------------------
 # A setting left at None on the command line comes from the task's entry (as rl-zoo keeps one
-# hyperparameter entry per environment). Not in the paper: the reference's quick search (16
-# directions, top 8: more sample-efficient here than 40 / 30), the best scored iterate kept, and
+# hyperparameter entry per environment). Not in the paper: a quick search (16 directions, top 8:
+# more sample-efficient here than the authors' 40 / 30), the best scored iterate kept, and
 # `restarts` short searches of restart_frac of the budget each, the best-scored one continued to
 # the budget: one search's outcome depends much on its seed (jump forward with springs: 0.19 m to
 # 0.86 m over seeds), and its score after 0.3 M steps already ranks the seeds as after 1.2 M.
@@ -64,7 +64,7 @@ class Config:
 
     task: str = "jump_in_place"  # jump_in_place | jump_forward | pronk | backflip
     robot: str = "springs"  # springs | rigid
-    policy: str = "linear"  # linear (the paper) | mlp (one hidden layer of 64 tanh units, Fig. 6)
+    policy: str = "linear"  # linear (the paper) | mlp (one hidden layer of 64 tanh units, Fig. 4)
     seed: int = 1  # seeds directions, initial weights and every episode's observation noise
     n_directions: int = None  # N: random directions per iteration
     n_top: int = None  # b: best directions used in the update
@@ -77,7 +77,7 @@ class Config:
     eval_episodes: int = 2  # episodes of the unperturbed policy per iteration (logged only)
     select_every: int = None  # every this many iterations, score the policy on select_episodes ...
     select_episodes: int = None  # ... fixed-seed episodes; policy.npz keeps the best scored so far
-    obs_noise: bool = True  # white observation noise (reference sec. 3), training and evaluation
+    obs_noise: bool = True  # white observation noise (Sec. III-A), training and evaluation
     randomize: bool = False  # domain randomisation (Table II) in every episode, training and scoring
     rand_level: float = 1.0  # scales the randomisation ranges, 0 = nominal robot
     reward: str = ""  # changes to rewards.py's STAGE1 constants for this run, e.g. "h_max=0.6,d_max=2.0"

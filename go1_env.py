@@ -7,7 +7,7 @@ numpy + pybullet only. One PyBullet client per Go1Env, DIRECT unless render=True
     obs, info = env.reset()
     obs, reward, terminated, truncated, info = env.step(action)   # action in [-1, 1]^6
 
-Physics (reference sec. 2): 1 kHz, 30 solver iterations, torque PD
+Physics (not in the paper, which names only PyBullet): 1 kHz, 30 solver iterations, torque PD
 tau = clip(kp (q_ref - q) - kd qdot) + tau_spring, one action held for 10 physics steps (100 Hz).
 
 Observation (Sec. III-A), 15-D, 16-D with the flight flag:
@@ -88,7 +88,7 @@ from springs import SpringParams, Springs
 
 URDF_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "go1.urdf")
 
-# --- simulation constants (reference sec. 2) ---------------------------------------------------
+# --- simulation constants (not in the paper) ----------------------------------------------------
 PHYSICS_DT = 0.001  # [s]
 ACTION_REPEAT = 10  # physics steps per policy step -> 100 Hz policy
 POLICY_DT = PHYSICS_DT * ACTION_REPEAT  # [s]
@@ -123,17 +123,17 @@ HIP_RANGE = (-0.2, 0.2)  # [rad]
 THIGH_RANGE = (math.pi / 4 - 0.5, math.pi / 4 + 0.5)  # [rad]
 CALF_RANGE = {True: (-2.5, -0.95), False: (-2.12, -0.95)}  # springs let the robot crouch deeper
 
-# --- termination (Sec. III-C, reference sec. 5) -------------------------------------------------
+# --- termination (Sec. III-C) ------------------------------------------------------------------
 MIN_HEIGHT = 0.10  # [m]
 MIN_UPRIGHT = 0.85  # trunk z-axis . world z
 MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
 BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a successful back-flip
-# not in the issue's definition: a jump's trunk must also rise, because a fast crouch lifts all
+# not in the paper: a jump's trunk must also rise, because a fast crouch lifts all
 # four feet for more than 50 ms while the trunk falls, and would count (and set "distance")
 MIN_FLIGHT_RISE = 0.02  # [m]
 
 
-# --- domain randomisation (paper Table II, reference sec. 2): (nominal, low, high) per quantity --
+# --- domain randomisation (Table II; friction is not in it): (nominal, low, high) per quantity --
 RANDOMIZATION = {
     "leg_mass_scale": (1.0, 0.8, 1.2),  # every leg link's mass (and inertia), drawn per link
     "payload_mass": (0.0, 0.0, 4.0),  # [kg] added mass, a fixed link on the trunk
@@ -174,7 +174,7 @@ TASKS = {
     # 3 s as the authors used for single jumps at the time of the paper
     "jump_in_place": Task(time_limit=3.0, tilt_termination=True),
     "jump_forward": Task(time_limit=3.0, tilt_termination=True),
-    # not in the paper: 6 s, long enough for five or more jumps (the pronk issue's episode)
+    # not in the paper: 6 s, long enough for five or more jumps
     "pronk": Task(time_limit=6.0, tilt_termination=True),
     # no tilt termination; the rear thigh may swing to pi/2 to tuck (authors' setting)
     "backflip": Task(time_limit=3.0, tilt_termination=False, rear_thigh_high=math.pi / 2),
@@ -300,7 +300,7 @@ class Go1Env:
             self._apply_randomization(rand)
         # disable the default velocity motors so that only our torques act
         p.setJointMotorControlArray(self.robot_id, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)
-        # the 1 kHz calls, bound once with their arguments (vectorised joint calls, reference sec. 2)
+        # the 1 kHz calls, bound once with their arguments (vectorised joint calls: measured faster)
         cid = p.id
         self._joint_states = functools.partial(pybullet.getJointStates, self.robot_id, self.joint_ids,
                                                physicsClientId=cid)
@@ -681,7 +681,7 @@ POLICY_KINDS = ("linear", "mlp")
 
 
 def stage1_action(params, obs):
-    """Raw stage-1 policy output for a 15-D observation: a = W s_n + b (Eq. ars_line_policy),
+    """Raw stage-1 policy output for a 15-D observation: a = W s_n + b (Eq. (1)),
     or W2 tanh(W1 s_n + b1) + b2 for the MLP; s_n = (s - mean) / std. Clipped to [-1, 1]."""
     s = (np.asarray(obs)[:OBS_DIM] - params["obs_mean"]) / params["obs_std"]
     if params["kind"] == "linear":
@@ -693,7 +693,7 @@ def stage1_action(params, obs):
 
 class Stage1Controller:
     """The whole stage-1 controller: policy -> 3 Hz filter during take-off, then the behaviour
-    selector's flight and landing phases (Sec. II-C, reference sec. 4).
+    selector's flight and landing phases (Sec. II-C).
 
     Phases:
       takeoff  filtered policy output, normal gains
@@ -865,7 +865,7 @@ def run_episode(env, controller, seed=None, record=False, on_step=None):
 
 # --- command line --------------------------------------------------------------------------------
 def open_loop_jump(springs):
-    """Crouch 0.5 s, extend 0.25 s, land with the soft gains (reference sec. 9)."""
+    """Crouch 0.5 s, extend 0.25 s, land with the soft gains (a check of the world, not in the paper)."""
     env = Go1Env("jump_in_place", springs=springs, obs_noise=False)
     env.reset()
     crouch = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])

@@ -1,11 +1,11 @@
-"""Stage 2: PPO refines the stage-1 jump (paper Sec. II-B-2, III-D-b).
+"""Stage 2: PPO refines the stage-1 jump (paper Sec. II-B-2, III-D-2b).
 
 Two phases, one network:
   1. imitation: reward r_ini = w_a exp(-w_b ||a - a_ars||^2) (Sec. II-B-2), where a_ars is what
      the stage-1 controller (linear policy + 3 Hz filter + behaviour selector, run alongside in
      the same state) would output; discount gamma_imitation. Ends when the mean action error
      ||mu(s) - a_ars|| falls below imitation_target, or after imitation_steps.
-  2. fine-tuning: the dense reward of Eq. (2r) with Table V, discount gamma.
+  2. fine-tuning: the dense reward of Eq. (8)-(12) with Table IV, discount gamma.
 The network sees the flight flag b (16-D observation) and acts in every phase: no selector,
 no filter.
 
@@ -102,7 +102,7 @@ class Config:
     epochs: int = 10
     lr: float = None
     gamma: float = 0.999  # fine-tuning discount
-    gamma_imitation: float = 0.9  # imitation discount (reference sec. 7)
+    gamma_imitation: float = 0.9  # imitation discount (not in the paper: the authors' code's)
     gae_lambda: float = 0.95
     clip: float = 0.1  # eps of the clipped surrogate (paper)
     vf_coef: float = 0.5

@@ -5,7 +5,7 @@
 RESULTS.md has the paper's Table I beside the median and [min, max] over training seeds, each seed's
 figures (mean +- std over its evaluation episodes), the springs-over-rigid gain per seed, the
 randomised robots (Fig. 7) and the targets checked over seeds. figures/ gets learning curves (one
-line per seed), trunk trajectories (paper Fig. 4) and the pronk's limit cycle (Fig. 5), all from
+line per seed), trunk trajectories (paper Fig. 5) and the pronk's limit cycle (Fig. 6), all from
 the evaluation and progress files.
 """
 import argparse
@@ -330,7 +330,7 @@ def plot_trajectories(data, fig_dir):
 
 
 def plot_pronk_cycle(data, fig_dir):
-    """Paper Fig. 5: trunk height and pitch against their rates, one colour per second, converging."""
+    """Paper Fig. 6: trunk height and pitch against their rates, one colour per second, converging."""
     seeds = data.get("pronk_springs") or {}
     entry = seeds[min(seeds)] if seeds else {}
     rep = entry.get("stage2") or entry.get("stage1")

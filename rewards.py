@@ -1,20 +1,21 @@
-"""Reward terms of the paper (Sec. III-D, Tables IV and V), pure numpy, one function per term.
+"""Reward terms of the paper (Sec. III-D, Tables III and IV; pronk and back-flip: Appendix B), pure
+numpy, one function per term.
 
 Every reward is a total plus a dict of its named terms, so each term can be logged and tested
-without PyBullet. The weights live in two tables, STAGE1 (Table IV) and STAGE2 (Table V); the
+without PyBullet. The weights live in two tables, STAGE1 (Table III) and STAGE2 (Table IV); the
 rest of the project reads constants only from there.
 
-Kernel (Eq. exper_kernel):  g(x) = a exp(-b |x|).
-Normalisation (Eq. normalization_xx):  h_n = clip(h_bar / h_max, 0, 1), d_n likewise.
+Kernel (Eq. (3)):  g(x) = a exp(-b |x|).
+Normalisation (Eq. (4)):  h_n = clip(h_bar / h_max, 0, 1), d_n likewise.
 
-Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. fig:reward_function).
-Stage 2 is dense: r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. 2r).
+Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. (5)-(7)).
+Stage 2 is dense: r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12)).
 """
 import math
 
 import numpy as np
 
-# --- Table IV: stage-1 (ARS) constants -------------------------------------------------------
+# --- Table III: stage-1 (ARS) constants ------------------------------------------------------
 STAGE1 = {
     "jump_in_place": dict(
         h_max=0.9,  # h_f [m] cap on the trunk's rise over its start height
@@ -27,7 +28,7 @@ STAGE1 = {
         a_theta=0.25, b_theta=0.0225,
         d_max=1.3,  # d_f [m]
         c_d=0.5,
-        c_h=0.25,  # Table IV prints 25, a typo: the authors' code has 0.25 (25 swamps the rest)
+        c_h=0.25,  # Table III prints 25, a typo: the authors' code has 0.25 (25 swamps the rest)
         b=0.1, q=0.08, m=0.096,
     ),
 }
@@ -58,7 +59,7 @@ STAGE1.update({
 # end, b = 1.0 made standing still (1.03) worth more than most flip attempts, and ARS stopped trying.
 STAGE1["backflip"].update(b=1.0, b_landed_only=True)
 
-# --- Table V: stage-2 (PPO) constants --------------------------------------------------------
+# --- Table IV: stage-2 (PPO) constants --------------------------------------------------------
 STAGE2 = {
     "jump_in_place": dict(
         a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on absolute trunk height [m]
@@ -79,20 +80,20 @@ STAGE2 = {
 }
 
 
-# Jump in place, changed here from Table V (measured, see README): with a_h 0.01 and h_min 0.29,
+# Jump in place, changed here from Table IV (measured, see README): with a_h 0.01 and h_min 0.29,
 # r_h pays the standing robot (0.328 m springs, 0.309 m rigid) every step, and over a 3 s episode
 # standing still earns 3.22 against 2.57 for the stage-1 jump of 0.87 m; PPO fine-tuning then
 # lowers the jump. h_min 0.45 clears the tallest stance the legs allow (about 0.39 m), which is
 # what the paper says h_min is for ("avoids rewarding it when not jumping at all"), and a_h 0.05
-# makes the stage-1 jump worth 1.3 more than standing (rigid 0.55). Table V's values: a_h=0.01,
+# makes the stage-1 jump worth 1.3 more than standing (rigid 0.55). Table IV's values: a_h=0.01,
 # h_min=0.29.
 STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 
-# Jump forward, changed here from Table V (measured, see README): with d = x - x0 paid at every
+# Jump forward, changed here from Table IV (measured, see README): with d = x - x0 paid at every
 # step, PPO fine-tuning learns to hop forward three to ten times, each hop short (first jump 0.33-
 # 0.56 m against stage 1's 0.86 m), because every hop adds to d. The task is one jump, so d (in r_d
 # and in the end bonus's d_bar) stops growing when the first jump lands: the travel held from then
-# on is the travel at that touchdown. Table V pays d = x - x0 to the end of the episode.
+# on is the travel at that touchdown. Eq. (11) pays d = x - x0 to the end of the episode.
 STAGE2["jump_forward"].update(d_until_landing=True)
 
 # Jump forward, changed here from Table IV (measured, see NOTES.md), for both robots: r_h pays
@@ -159,7 +160,7 @@ def constants(task, stage, overrides=""):
 
 # --- shared helpers ---------------------------------------------------------------------------
 def kernel(x, a, b):
-    """g(x) = a exp(-b |x|), Eq. (exper_kernel)."""
+    """g(x) = a exp(-b |x|), Eq. (3)."""
     return a * math.exp(-b * abs(x))
 
 
@@ -169,24 +170,24 @@ def gauss_kernel(x, a, b):
 
 
 def normalise(x, x_max):
-    """clip(x / x_max, 0, 1), Eq. (normalization_xx)."""
+    """clip(x / x_max, 0, 1), Eq. (4)."""
     return min(max(x / x_max, 0.0), 1.0)
 
 
 # --- stage 1: sparse end-of-episode rewards ---------------------------------------------------
 def r_end_jip(h_n, theta_bar, d_bar, c):
-    """[g_theta(theta_bar) + g_d(d) + c_h] h_n (Eq. r_prize-jip)."""
+    """[g_theta(theta_bar) + g_d(d) + c_h] h_n (Eq. (6))."""
     return (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"])
             + gauss_kernel(d_bar, c["a_d"], c["b_d"]) + c["c_h"]) * h_n
 
 
 def r_bonus_jip(h_n, early, c):
-    """+b h_n without early termination, -(q + m h_n) otherwise (Eq. r_prize-jip)."""
+    """+b h_n without early termination, -(q + m h_n) otherwise (Eq. (6))."""
     return -(c["q"] + c["m"] * h_n) if early else c["b"] * h_n
 
 
 def r_end_jf(h_n, theta_bar, d_n, c):
-    """[g_theta(theta_bar) + c_d d_n + c_h] h_n (Eq. r_end-jf)."""
+    """[g_theta(theta_bar) + c_d d_n + c_h] h_n (Eq. (7))."""
     return (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + c["c_d"] * d_n + c["c_h"]) * h_n
 
 
@@ -253,7 +254,7 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), j
     c = STAGE1[task] if c is None else c
     if task == "jump_in_place":
         # not in the paper: the drift enters the kernel in metres, as the authors' code did,
-        # because Table IV gives no d_max for jumping in place.
+        # because Table III gives no d_max for jumping in place.
         h_n = normalise(rise, c["h_max"])
         terms = {"r_end": r_end_jip(h_n, theta_bar, drift, c), "r_bonus": r_bonus_jip(h_n, early, c)}
     elif task == "jump_forward":
@@ -266,7 +267,7 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), j
     return sum(terms.values()), terms
 
 
-# --- stage 2: dense per-step rewards (Eq. 2r) -------------------------------------------------
+# --- stage 2: dense per-step rewards (Eq. (8)-(12)) ---------------------------------------------
 def r_h(h, c):
     """a_h h if h_min <= h <= h_max, else 0."""
     return c["a_h"] * h if c["h_min"] <= h <= c["h_max"] else 0.0
@@ -327,7 +328,7 @@ def r_theta_backflip(back_pitch, c):
 
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
-    """Dense stage-2 reward of one policy step: (total, terms), Eq. (2r). c: the constants
+    """Dense stage-2 reward of one policy step: (total, terms), Eq. (8). c: the constants
     (default STAGE2[task]; see constants() for a run's changes).
 
     h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal
