@@ -1,5 +1,5 @@
-"""What ars.py and ppo.py share and neither is about: training seeds, run folders, files that
-survive a kill or a full disk, the worker pool, and the config-to-flags helper. numpy only.
+"""What ars.py and ppo.py share and neither is about: settings and the command line, training seeds,
+run folders, files that survive a kill or a full disk, and the worker pool. numpy only.
 """
 import argparse
 import contextlib
@@ -12,10 +12,96 @@ import os
 import signal
 import sys
 import traceback
-from dataclasses import asdict, fields
 from multiprocessing.connection import wait
+from types import SimpleNamespace
 
 import numpy as np
+
+# --- settings: defaults, then the task's recipe, then the command line ----------------------------
+RUN = dict(task="jump_in_place", robot="springs", seed=1, obs_noise=True, randomize=False, k_hip=None, k_thigh=None,
+           k_calf=None, spring_damping=None, workers=0, out="runs", run_dir="", resume=False, overwrite=False)
+HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run
+NOT_SETTINGS = HOW_STARTED + ("run_dir",)  # may change on --resume
+HELP = dict(robot="springs | rigid", seed="seeds every episode, direction and weight of the run",
+            obs_noise="white observation noise (Sec. III-A)", randomize="domain randomisation (Table II)",
+            k_hip="[N m/rad] spring stiffness (springs robot)", k_thigh="[N m/rad]", k_calf="[N m/rad]",
+            spring_damping="[N m s/rad] c of every active spring", workers="rollout processes (0: one per core)",
+            out="parent of the default run folder", resume="continue the run folder's run (the same settings)",
+            overwrite="replace the run folder's files")
+
+
+def settings(defaults, recipes, **given):
+    """A run's settings: `defaults`, then the task's entry of `recipes`, then `given`."""
+    task = given.get("task", defaults["task"])
+    if task not in recipes:
+        raise ValueError(f"unknown task {task!r}; choose one of {', '.join(recipes)}")
+    s = defaults | recipes[task]
+    unknown = sorted(set(given) - set(s))
+    if unknown:
+        raise ValueError(f"unknown setting {unknown[0]!r}; the settings are {', '.join(s)}")
+    return SimpleNamespace(**(s | given))
+
+
+def parse_args(argv, description, defaults, recipes, flags, help_=None):
+    """The names in `flags` are flags; --set KEY=VALUE,... changes any other setting (the recipe's)."""
+    parser = argparse.ArgumentParser(description=description)
+    for name in flags:
+        value, flag, text = defaults[name], "--" + name.replace("_", "-"), (HELP | (help_ or {})).get(name)
+        if isinstance(value, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=value, help=text)
+        else:
+            parser.add_argument(flag, type=float if value is None else type(value), default=value, help=text)
+    parser.add_argument("--set", default="", metavar="KEY=VALUE,...",
+                        help="change settings of the task's recipe for this run (config.json records them)")
+    args = vars(parser.parse_args(argv))
+    base = vars(settings(defaults, recipes, task=args["task"]))
+    for item in filter(None, args.pop("set").split(",")):
+        key, _, text = item.partition("=")
+        key = key.strip()
+        if key not in base or key in flags or not text:
+            raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({', '.join(sorted(set(base) - set(flags)))})"
+                             f", not {item!r}")
+        kind = type(base[key])
+        if kind is bool and text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"--set {key} takes true or false, not {text!r}")
+        try:
+            args[key] = text.lower() in ("true", "1") if kind is bool else kind(float(text) if kind is int else text)
+        except ValueError:
+            raise ValueError(f"--set {key} takes {'a whole number' if kind is int else 'a number'}, not {text!r}") from None
+        if kind is int and args[key] != float(text):
+            raise ValueError(f"--set {key} takes a whole number, not {text!r}")
+    return settings(defaults, recipes, **args)
+
+
+def check_settings(cfg, positive, not_negative):
+    """One sentence for the first setting out of its range."""
+    for name in positive + not_negative:
+        value = getattr(cfg, name)
+        if not (value > 0 or (name in not_negative and value == 0)):
+            raise ValueError(f"{name} must be {'positive' if name in positive else 'zero or positive'}, got {value}")
+    if cfg.resume and cfg.overwrite:
+        raise ValueError("choose either --resume or --overwrite, not both")
+
+
+def run_config(cfg, **extra):
+    """What a run records of its settings: all of them, without how it was started."""
+    return {k: v for k, v in vars(cfg).items() if k not in HOW_STARTED} | extra
+
+
+def main(script, run, errors=(ValueError, RuntimeError)):
+    """run() with SIGTERM as Ctrl-C (its `finally` blocks close the worker pool) and one line per error."""
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+    signal.signal(signal.SIGTERM, interrupt)
+    try:
+        run()
+    except errors as e:
+        print(f"{script}: error: {str(e).splitlines()[0]}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print(f"{script}: interrupted; continue with --resume", file=sys.stderr)
+        sys.exit(130)
+
 
 # --- training seeds -------------------------------------------------------------------------------
 # Every seed a training run gives the world is a hash of (run seed, role, index, ...): 64 bits with
@@ -29,7 +115,7 @@ def train_seed(seed, role, *index):
     return int(state) | (1 << 63)
 
 
-# --- files that survive a kill and a full disk ----------------------------------------------------------
+# --- files that survive a kill and a full disk ----------------------------------------------------
 def write_file(path, write, kept="the last checkpoint is intact"):
     """write(f) into path + '.tmp', then rename: a kill leaves the old file or the new one. A
     failure (a full disk) removes the temporary file and becomes one line that names the file."""
@@ -71,30 +157,22 @@ def trim_progress(path, names, key, last):
         with open(path) as f:
             rows = [r for r in csv.DictReader(f)
                     if r.get(key, "").isdigit() and None not in r.values() and int(r[key]) <= last]
-    write_file(path, lambda f: f.write(_csv_text(names, rows).encode()))
-
-
-def _csv_text(names, rows):
     out = io.StringIO()
-    w = csv.DictWriter(out, names)
-    w.writeheader()
-    w.writerows(rows)
-    return out.getvalue()
+    writer = csv.DictWriter(out, names)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_file(path, lambda f: f.write(out.getvalue().encode()))
 
 
-# --- run folders ------------------------------------------------------------------------------------------
-HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run
-NOT_SETTINGS = HOW_STARTED + ("run_dir",)  # may change on --resume
 RUN_FILES = ("config.json", "progress.csv", "checkpoint.npz", "checkpoint.pt", "policy.npz", "policy.pt")
 
 
 def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
     """Make run_dir ready for a run of `config` (a dict). -> True if there is a checkpoint to resume.
 
-    --resume continues the run in run_dir; if it was killed before its first checkpoint, or has
-    never started, it starts from the beginning. Its settings must be the saved run's: the first
-    difference is an error. Without --resume an existing run is refused unless --overwrite, which
-    replaces this script's files in the folder and nothing else."""
+    --resume continues the run in run_dir (from the beginning if it has no checkpoint yet); its
+    settings must be the saved run's. Without --resume an existing run is refused unless
+    --overwrite, which replaces this script's files in the folder and nothing else."""
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         raise ValueError(f"run folder {run_dir} is a file")
     saved_path = os.path.join(run_dir, "config.json")
@@ -122,42 +200,14 @@ def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
     return has_checkpoint
 
 
-def run_config(cfg, **extra):
-    """What a run records of its config dataclass: its settings, without how it was started."""
-    return {k: v for k, v in asdict(cfg).items() if k not in HOW_STARTED} | extra
-
-
-# --- config <-> command line ------------------------------------------------------------------------------
-def stop_on_term():
-    """SIGTERM ends the script as Ctrl-C does: its `finally` blocks close the worker pool."""
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, interrupt)
-
-
-def parse_config(config_class, argv, description):
-    """Every field of the config dataclass is a flag; a None default takes the field's type."""
-    parser = argparse.ArgumentParser(description=description)
-    for f in fields(config_class):
-        flag = "--" + f.name.replace("_", "-")
-        if isinstance(f.default, bool) or f.type is bool:
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
-        else:
-            parser.add_argument(flag, type=f.type if f.default is None else type(f.default), default=f.default)
-    return config_class(**vars(parser.parse_args(argv)))
-
-
-# --- the worker pool ----------------------------------------------------------------------------------------
+# --- the worker pool ------------------------------------------------------------------------------
 def _worker(index, conn, make_env, work, parent_ends=()):
     for end in parent_ends:  # inherited by fork: closed, so that the parent's death reaches us as EOF
         end.close()
     env = None
     try:
         env = make_env(index)
-        while True:
-            msg = conn.recv()
-            if msg is None:
-                break
+        while (msg := conn.recv()) is not None:
             conn.send(("ok", msg[0], work(env, msg[1])))
     except (EOFError, KeyboardInterrupt):
         pass
@@ -193,26 +243,25 @@ class WorkerPool:
         return RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})")
 
     def run(self, jobs, enough=None):
-        """jobs: an iterable (it may be endless if enough is given). enough(results) -> True stops
-        handing out jobs; the shortest prefix of results for which it holds is returned."""
-        jobs, results, done, busy = iter(jobs), [], {}, {}
-        next_id, exhausted, satisfied = 0, False, False
+        """jobs: an iterable (endless if enough is given). enough(results) -> True stops handing out
+        jobs; the shortest prefix of results for which it holds is returned."""
+        jobs, results, done, busy, next_id, satisfied = iter(jobs), [], {}, {}, 0, False
 
         def hand_out(i):
-            nonlocal next_id, exhausted
+            nonlocal next_id
             job = next(jobs, None)
-            if job is None:
-                exhausted = True
-                return
-            try:
-                self.conns[i].send((next_id, job))
-            except OSError:
-                raise self._died(i) from None
-            busy[i], next_id = next_id, next_id + 1
+            if job is not None:
+                try:
+                    self.conns[i].send((next_id, job))
+                except OSError:
+                    raise self._died(i) from None
+                busy[i], next_id = next_id, next_id + 1
+            return job is not None
 
         for i in range(len(self.conns)):
-            if not exhausted:
-                hand_out(i)
+            if not hand_out(i):
+                break
+        exhausted = len(busy) < len(self.conns)
         while busy:
             ready = wait([self.conns[i] for i in busy] + [self.procs[i].sentinel for i in busy], timeout=5.0)
             for i in list(busy):
@@ -229,7 +278,7 @@ class WorkerPool:
                         results.append(done.pop(len(results)))
                         satisfied = enough is not None and enough(results)
                     if not (satisfied or exhausted):
-                        hand_out(i)
+                        exhausted = not hand_out(i)
                 elif not self.procs[i].is_alive():
                     raise self._died(i)
         return results

@@ -44,19 +44,9 @@ def policy_env(path, springs=None, **kw):
     for note in notes:
         print(f"note: {note}", file=sys.stderr)
     env = Go1Env(meta["task"], springs=meta["robot"] == "springs", spring_params=params, flight_flag=(stage == 2),
-                 reward_stage=stage, **training_reward(stage, meta), **kw)
+                 reward_stage=stage, **kw,
+                 h_until_landing=stage == 2 and bool((meta.get("config") or {}).get("h_until_landing")))
     return stage, meta, env, make(env)
-
-
-def training_reward(stage, meta):
-    """Go1Env options that make an episode's return the one the policy was trained on: the run's
-    reward changes (--reward) and, for stage 2, its reward flags. Files from before these options
-    existed train on the tables."""
-    config = meta.get("config") or {}
-    kw = {"reward": config.get("reward", "")}
-    if stage == 2:
-        kw.update(h_until_landing=bool(config.get("h_until_landing")), d_flight=bool(config.get("d_flight")))
-    return kw
 
 
 def run_policy_episode(env, controller, seed):

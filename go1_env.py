@@ -52,6 +52,7 @@ import sys
 import tempfile
 import time
 from dataclasses import asdict, dataclass, replace
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -146,19 +147,14 @@ RANDOMIZATION = {
 PAYLOAD_BOX = 0.06  # [m] side of the payload cube (its inertia and its picture in renders)
 
 
-def draw_randomization(rng, level=1.0, n_leg_links=16):
-    """One robot drawn from the ranges, shrunk towards nominal by level in [0, 1] (0 = nominal)."""
+def draw_randomization(rng, n_leg_links=16):
+    """One robot drawn from the ranges."""
     out = {}
     for name, (nominal, lo, hi) in RANDOMIZATION.items():
-        lo_l, hi_l = nominal + level * (lo - nominal), nominal + level * (hi - nominal)
         size = n_leg_links if name == "leg_mass_scale" else None
-        v = rng.uniform(lo_l, hi_l, size=size)
+        v = rng.uniform(lo, hi, size=size)
         out[name] = v.tolist() if size else float(v)
     return out
-
-
-def is_nominal(rand):
-    return all(np.all(np.asarray(rand[k]) == RANDOMIZATION[k][0]) for k in RANDOMIZATION)
 
 
 @dataclass(frozen=True)
@@ -185,6 +181,9 @@ def check_task(task):
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
     return TASKS[task]
+
+
+ROBOTS = ("springs", "rigid")
 
 
 def robot_name(springs):
@@ -234,8 +233,8 @@ class Go1Env:
     """Unitree Go1 jumping world with a Gymnasium-style API (without gym)."""
 
     def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False,
-                 reward_stage=1, render=False, spring_params=None, randomize=False, rand_level=1.0,
-                 h_until_landing=False, d_flight=False, reward=""):
+                 reward_stage=1, render=False, spring_params=None, randomize=False,
+                 h_until_landing=False):
         self.task_name = task
         self.task = check_task(task)
         if reward_stage not in (1, 2):
@@ -246,17 +245,12 @@ class Go1Env:
         self.flight_flag = bool(flight_flag)
         self.reward_stage = reward_stage
         self.h_until_landing = bool(h_until_landing)  # stage 2's r_h stops paying at the first landing
-        self.d_flight = bool(d_flight)  # jump forward's stage-2 d is the first jump's flight distance
-        # the reward's constants: the table's (rewards.py) with this run's changes ("KEY=VALUE,...")
-        table = rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2
-        self.reward_c = rewards.constants(task, reward_stage, reward) if task in table or reward else None
+        self.reward_c = (rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2).get(task)  # the task's constants
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.act_dim = ACT_DIM
         self.max_steps = int(round(self.task.time_limit / POLICY_DT))
-        if not 0.0 <= rand_level <= 1.0:
-            raise ValueError(f"rand_level must be in [0, 1], got {rand_level}")
-        self.randomize, self.rand_level = bool(randomize), float(rand_level)
+        self.randomize = bool(randomize)
         self.rng = np.random.default_rng(seed)
         self.rand_rng = np.random.default_rng([seed, 1])  # robot draws, apart from the noise stream
         self.spring_params = spring_params or SpringParams()
@@ -404,9 +398,8 @@ class Go1Env:
             self.rng = np.random.default_rng(seed)
             self.rand_rng = np.random.default_rng([seed, 1])
         if self.randomize:
-            self.rand = draw_randomization(self.rand_rng, self.rand_level)
-            if not is_nominal(self.rand):  # a new robot: rebuild and settle it (about 25 ms)
-                self._build_world(self.rand)
+            self.rand = draw_randomization(self.rand_rng)
+            self._build_world(self.rand)  # a new robot: rebuild and settle it (about 25 ms)
         self.p.restoreState(self._state_id)
         self.t = 0
         pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
@@ -608,9 +601,7 @@ class Go1Env:
             landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
         forward, d_bar = self.x - self.x0, self.m_max_forward
         c = self.reward_c
-        if self.d_flight and self.task_name == "jump_forward":  # the first flight, once landed; 0 before
-            forward = d_bar = self.first_distance if self.first_landing_forward else 0.0
-        elif c.get("d_until_landing") and self.first_landing_forward:
+        if c.get("d_until_landing") and self.first_landing_forward:
             forward, d_bar = self.first_landing_forward  # travel stops paying once the jump lands
         h = self.z
         if self.h_until_landing and self.first_landing_forward:
@@ -677,18 +668,11 @@ class LowPassFilter:
         return y
 
 
-POLICY_KINDS = ("linear", "mlp")
-
-
 def stage1_action(params, obs):
-    """Raw stage-1 policy output for a 15-D observation: a = W s_n + b (Eq. (1)),
-    or W2 tanh(W1 s_n + b1) + b2 for the MLP; s_n = (s - mean) / std. Clipped to [-1, 1]."""
+    """Stage-1 policy output for a 15-D observation, Eq. (1): a = W s_n + b with s_n = (s - mean) / std,
+    clipped to [-1, 1]."""
     s = (np.asarray(obs)[:OBS_DIM] - params["obs_mean"]) / params["obs_std"]
-    if params["kind"] == "linear":
-        a = params["W"] @ s + params["b"]
-    else:
-        a = params["W2"] @ np.tanh(params["W1"] @ s + params["b1"]) + params["b2"]
-    return np.clip(a, -1.0, 1.0)
+    return np.clip(params["W"] @ s + params["b"], -1.0, 1.0)
 
 
 class Stage1Controller:
@@ -776,17 +760,33 @@ def spring_params(given, base=None):
 
 
 def with_springs(cfg, base=None):
-    """A config dataclass with its spring flags filled in (base's or springs.py's values where None),
-    for the springs robot; the rigid robot's stay None."""
+    """Settings (a namespace) with the spring flags filled in from base (springs.py's if None), for
+    the springs robot; the rigid robot's stay None."""
     if cfg.robot != "springs":
         return cfg
-    p = spring_params(cfg.__dict__, base)
-    return replace(cfg, k_hip=p.k_hip, k_thigh=p.k_thigh, k_calf=p.k_calf, spring_damping=p.c)
+    p = spring_params(vars(cfg), base)
+    return SimpleNamespace(**vars(cfg) | dict(k_hip=p.k_hip, k_thigh=p.k_thigh, k_calf=p.k_calf, spring_damping=p.c))
 
 
 def check_spring_flags(robot, given):
     if robot != "springs" and any(given.get(flag) is not None for flag in SPRING_FLAGS):
         raise ValueError("the spring flags (--k-hip, --k-thigh, --k-calf, --spring-damping) need --robot springs")
+
+
+def check_robot(cfg):
+    """A run's robot: springs or rigid, spring flags only for springs, none of them negative."""
+    if cfg.robot not in ROBOTS:
+        raise ValueError(f"unknown robot {cfg.robot!r}; choose one of {', '.join(ROBOTS)}")
+    check_spring_flags(cfg.robot, vars(cfg))
+    spring_params(vars(cfg))
+
+
+def check_file_matches(path, meta, task, robot):
+    """A policy file's task and robot against the ones asked for (None: any)."""
+    if task is not None and meta["task"] != task:
+        raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task}")
+    if robot is not None and meta["robot"] != robot:
+        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot}")
 
 
 def robot_config(robot, params):
@@ -828,12 +828,9 @@ def load_stage1(path, task=None, robot=None):
         meta = json.loads(str(data.pop("meta")))
     except Exception as e:  # zip, npy or json damage all mean the same to the user
         raise PolicyFileError(f"{path} is not a readable stage-1 policy file ({type(e).__name__})") from None
-    if meta.get("format") != "go1-stage1" or meta.get("kind") not in POLICY_KINDS:
+    if meta.get("format") != "go1-stage1" or meta.get("kind") != "linear":
         raise PolicyFileError(f"{path} is not a stage-1 policy file")
-    if task is not None and meta["task"] != task:
-        raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task}")
-    if robot is not None and meta["robot"] != robot:
-        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot}")
+    check_file_matches(path, meta, task, robot)
     params = {k: v.astype(float) for k, v in data.items()}
     params["kind"] = meta["kind"]
     if params["obs_mean"].shape != (OBS_DIM,) or params["obs_std"].shape != (OBS_DIM,):

@@ -122,42 +122,6 @@ STAGE2.update({
 })
 
 
-# --- per-run changes to a table (ars.py / ppo.py --reward "KEY=VALUE,...") -------------------
-def constants(task, stage, overrides=""):
-    """The constants of a task's stage-1 or stage-2 reward: the table's, with overrides applied.
-
-    overrides: "KEY=VALUE,KEY=VALUE" (or a dict), each KEY a name already in the table, e.g.
-    "h_max=0.6,d_max=2.0". The tables themselves stay as they are, so one run can change a
-    constant without touching the others."""
-    table = {1: STAGE1, 2: STAGE2}.get(stage)
-    if table is None:
-        raise ValueError(f"reward stage must be 1 or 2, got {stage!r}")
-    if task not in table:
-        raise ValueError(f"no stage-{stage} reward for task {task!r}; known: {sorted(table)}")
-    c = dict(table[task])
-    if isinstance(overrides, str):
-        pairs = [item.split("=", 1) for item in overrides.split(",") if item.strip()]
-        if any(len(pair) != 2 for pair in pairs):
-            raise ValueError(f"reward overrides are KEY=VALUE pairs separated by commas, got {overrides!r}")
-        overrides = {k.strip(): v.strip() for k, v in pairs}
-    for key, value in (overrides or {}).items():
-        if key not in c:
-            raise ValueError(f"unknown constant {key!r} for {task}'s stage-{stage} reward; known: "
-                             f"{', '.join(sorted(c))}")
-        if isinstance(c[key], bool):
-            if str(value).lower() not in ("true", "false", "1", "0"):
-                raise ValueError(f"reward constant {key} is true or false, got {value!r}")
-            c[key] = str(value).lower() in ("true", "1")
-            continue
-        try:
-            c[key] = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"reward constant {key} needs a number, got {value!r}") from None
-        if not math.isfinite(c[key]):
-            raise ValueError(f"reward constant {key} must be finite, got {value!r}")
-    return c
-
-
 # --- shared helpers ---------------------------------------------------------------------------
 def kernel(x, a, b):
     """g(x) = a exp(-b |x|), Eq. (3)."""
@@ -237,7 +201,7 @@ def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
 def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
                   max_z=0.0, back_pitch=0.0, landed=False, c=None):
     """Sparse stage-1 reward at the episode's end: (total, terms). c: the constants (default
-    STAGE1[task]; see constants() for a run's changes).
+    STAGE1[task]).
 
     Pronk and back-flip also read: apex_rises, jump_distances (per counted jump [m]), t_n (episode
     time / time limit), max_z [m], back_pitch (largest backward rotation [rad]) and landed (the
@@ -329,7 +293,7 @@ def r_theta_backflip(back_pitch, c):
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
     """Dense stage-2 reward of one policy step: (total, terms), Eq. (8). c: the constants
-    (default STAGE2[task]; see constants() for a run's changes).
+    (default STAGE2[task]).
 
     h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal
     distance from the start; forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;

@@ -92,9 +92,9 @@ in_slot() {  # in_slot LOG CMD...: CMD in the background once a slot is free; it
 # A line names the task, the robot and nothing else: every setting comes from the task's recipe.
 smoke_flags() {
   [ "$SMOKE" = 1 ] || return 0
-  if [ "$1" = 1 ]; then echo "--max-env-steps 600"
-  else echo "--bc-steps 400 --bc-rounds 2 --imitation-steps 512 --finetune-steps 1024 --rollout-steps 512" \
-    "--select-episodes 1"; fi
+  if [ "$1" = 1 ]; then echo "--set max_env_steps=600"
+  else echo "--set bc_steps=400,bc_rounds=2,imitation_steps=512,finetune_steps=1024,rollout_steps=512,select_episodes=1"
+  fi
 }
 train() {
   local n=$1 name=$2 task=$3 robot=$4; shift 4

@@ -25,7 +25,41 @@ PY = sys.executable
 
 
 def run_script(*args, timeout=240):
-    return subprocess.run([PY, *args], cwd=HERE, capture_output=True, text=True, timeout=timeout)
+    return subprocess.run(_command(*args), cwd=HERE, capture_output=True, text=True, timeout=timeout)
+
+
+def _command(script, *args):
+    args = [str(a) for a in args]
+    return [PY, script, *(_cli(script, args) if script in ("ars.py", "ppo.py") else args)]
+
+
+def _cli(script, argv):
+    """The learners take a recipe's settings as --set KEY=VALUE,...; the tests write them as flags
+    (--n-directions 2, --bc-select, --no-freeze-norm, --lr=1e-3) and this turns those into --set."""
+    import ars
+    import ppo
+    module = {"ars.py": ars, "ppo.py": ppo}[script]
+    known = module.DEFAULTS | module.RECIPES["jump_in_place"]
+    out, changes, argv, i = [], [], [str(a) for a in argv], 0
+    while i < len(argv):
+        word, value = argv[i].partition("=")[::2] if argv[i].startswith("--") else (argv[i], "")
+        name = word[2:].replace("-", "_")
+        negated = name.startswith("no_") and isinstance(known.get(name[3:]), bool)
+        key = name[3:] if negated else name
+        if word == "--set":  # the test's own --set joins the others
+            changes.append(value or argv[i + 1])
+            i += 0 if value else 1
+        elif not word.startswith("--") or key in module.FLAGS or key not in known:
+            out.append(argv[i])
+        elif isinstance(known[key], bool):
+            changes.append(f"{key}={'false' if negated else 'true'}")
+        else:
+            if not value:
+                i += 1
+                value = argv[i]
+            changes.append(f"{key}={value}")
+        i += 1
+    return out + (["--set", ",".join(changes)] if changes else [])
 
 
 # --- robot model ----------------------------------------------------------------------------------
@@ -489,9 +523,12 @@ def test_ars_end_to_end_and_resume(tmp_path):
     (["--n-top", "5"], "cannot exceed"),
     (["--step-size", "0"], "must be positive"),
     (["--max-env-steps", "-3"], "must be positive"),
-    (["--workers", "-1"], "must be positive"),
-    (["--reward", "h_maxx=0.6"], "unknown constant 'h_maxx'"),
-    (["--reward", "h_max=tall"], "needs a number"),
+    (["--workers", "-1"], "workers must be zero or positive"),
+    (["--set", "n_directionz=2"], "KEY a recipe setting"),
+    (["--set", "n_directions=two"], "takes a whole number"),
+    (["--set", "n_directions=2.5"], "takes a whole number"),
+    (["--set", "seed=3"], "KEY a recipe setting"),  # a flag of its own
+    (["--set", "step_size"], "KEY=VALUE"),
 ])
 def test_ars_bad_input(tmp_path, flags, message):
     out = run_script(*_ars_args(tmp_path / "x"), *flags)
@@ -598,7 +635,7 @@ def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
     import dataclasses
     import ppo
     params, _ = go1_env.load_stage1(_stage1_file(tmp_path / "s1.npz", task="jump_forward"))
-    cfg = dataclasses.asdict(ppo.Config(task="jump_forward", critic_privileged=True, obs_noise=False))
+    cfg = vars(ppo.config(task="jump_forward", critic_privileged=True, obs_noise=False))
     cfg["spring_params"] = dataclasses.asdict(SpringParams())
     worker = ppo.RolloutWorker(cfg, params)
     model = ppo.ActorCritic(critic_extra=ppo.PRIVILEGED)
@@ -810,10 +847,12 @@ def test_the_recipe_table_is_the_only_source_of_settings():
     assert len(by_task) == 4 + 4  # the four tasks, both stages
     for key, variants in by_task.items():
         assert len(variants) == 1, (key, variants)
-        flags = {w for w in next(iter(variants)).split() if w.startswith("--")}
-        smoke = {"--max-env-steps", "--bc-steps", "--bc-rounds", "--imitation-steps", "--finetune-steps",
-                 "--rollout-steps", "--select-episodes"}  # SMOKE's budgets, the same for every line
-        assert flags - smoke <= {"--task", "--robot", "--seed", "--init", "--workers", "--run-dir", "--resume"}, flags
+        words = next(iter(variants)).split()
+        flags = {w for w in words if w.startswith("--")}
+        assert flags <= {"--task", "--robot", "--seed", "--init", "--workers", "--run-dir", "--resume", "--set"}, flags
+        changed = {item.split("=")[0] for item in words[words.index("--set") + 1].split(",")}
+        assert changed <= {"max_env_steps", "bc_steps", "bc_rounds", "imitation_steps", "finetune_steps",
+                           "rollout_steps", "select_episodes"}, changed  # SMOKE's budgets, the same for every line
 
 
 def test_a_bad_seeds_value_stops_the_chain_before_anything_runs(tmp_path):
@@ -900,11 +939,11 @@ def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
     import signal
     import time as _time
     flags = ["ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1", "--eval-episodes", "0",
-             "--max-env-steps", "4000"]
+             "--max-env-steps", "4000", "--restarts", "3", "--restart-frac", "0.15"]
     whole = tmp_path / "whole"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
     cut = tmp_path / "cut"
-    proc = subprocess.Popen([PY, *flags, "--run-dir", str(cut)], cwd=HERE, stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(_command(*flags, "--run-dir", str(cut)), cwd=HERE, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = _time.time() + 120
     while _time.time() < deadline:
@@ -918,7 +957,7 @@ def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
     assert res.returncode == 0, res.stderr
     keys = ["search", "iteration", "env_steps", "mean_return", "max_return"]
     assert [[r[k] for k in keys] for r in _progress(cut)] == [[r[k] for k in keys] for r in _progress(whole)]
-    assert {r["search"] for r in _progress(whole)} == {"0", "1", "2"}  # the recipe's restarts, killed among them
+    assert {r["search"] for r in _progress(whole)} == {"0", "1", "2"}  # the restarts, killed among them
     a, _ = go1_env.load_stage1(str(whole / "policy.npz"))
     b, _ = go1_env.load_stage1(str(cut / "policy.npz"))
     assert np.array_equal(a["W"], b["W"]) and np.array_equal(a["obs_std"], b["obs_std"])
@@ -953,7 +992,7 @@ def test_failing_or_dead_worker_stops_the_run():
     import signal
     import time as _time
     import functools
-    make = functools.partial(ars.make_env, ars.Config(obs_noise=False))
+    make = functools.partial(ars.make_env, ars.config(obs_noise=False))
     pool = common.WorkerPool(2, make, ars.rollout)
     try:
         bad = {"kind": "linear", "W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
@@ -982,13 +1021,12 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--lr=-1e-3"], "must be positive"),
     (["--finetune-steps", "-5"], "must be zero or positive"),
     (["--imitation-steps", "0", "--finetune-steps", "0"], "must be positive"),
-    (["--workers", "-2"], "must be positive"),
-    (["--bc-select", "--bc-steps", "400"], "--bc-select needs"),
-    (["--freeze-norm"], "--freeze-norm needs"),
-    (["--task", "pronk", "--h-until-landing"], "--h-until-landing is for the single jumps"),
-    (["--d-flight"], "--d-flight is for jump_forward"),
-    (["--reward", "k_d"], "KEY=VALUE"),
-    (["--reward", "k_d=1"], "unknown constant 'k_d' for jump_in_place"),
+    (["--workers", "-2"], "workers must be zero or positive"),
+    (["--bc-select", "--bc-steps", "400"], "bc_select needs"),
+    (["--freeze-norm"], "freeze_norm needs"),
+    (["--task", "pronk", "--h-until-landing"], "h_until_landing is for the single jumps"),
+    (["--set", "freeze_norm=maybe"], "takes true or false"),
+    (["--set", "lr=fast"], "takes a number"),
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
@@ -1149,19 +1187,16 @@ def test_stage2_env_rewards_for_all_tasks():
 
 
 
-@pytest.mark.parametrize("rule", ["flight", "until_landing", "table_v"])
+@pytest.mark.parametrize("rule", ["until_landing", "table_iv"])
 def test_jump_forward_travel_paid(monkeypatch, rule):
-    # Jump forward's r_d. until_landing (rewards.py's change to Table V): the trunk's travel x - x0
-    # until the first landing, then the travel of that touchdown; flight (ppo.py --d-flight):
-    # nothing until the first jump lands, then its flight distance (take-off to touchdown) to the
-    # end; Table V: x - x0 throughout
-    c = dict(rewards.STAGE2["jump_forward"], d_until_landing=rule != "table_v")
+    # Jump forward's r_d. until_landing (rewards.py's change to Table IV): the trunk's travel x - x0
+    # until the first landing, then the travel of that touchdown; Table IV: x - x0 throughout
+    c = dict(rewards.STAGE2["jump_forward"], d_until_landing=rule != "table_iv")
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
     import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
     _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
-    env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
-                 d_flight=rule == "flight")
+    env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
     paid_before, paid_after, moved_after = [], [], []
 
     def check(info):
@@ -1172,9 +1207,7 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
         (paid_after if landed else paid_before).append(info["terms"]["r_d"])
         if landed:
             moved_after.append(travel)
-        if rule == "flight":
-            travel = env.first_distance if landed else 0.0
-        elif rule == "until_landing" and landed:
+        if rule == "until_landing" and landed:
             travel = env.first_landing_forward[0]
         assert info["terms"]["r_d"] == pytest.approx(c["k_d"] * min(max(travel, 0.0), c["d_max"]))
 
@@ -1182,42 +1215,25 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
     env.close()
     m = info["metrics"]
     assert m["jumps"] >= 1 and len(paid_after) > 10 and max(moved_after) - min(moved_after) > 1e-3
-    if rule == "table_v":  # paid while the trunk moves on
+    if rule == "table_iv":  # paid while the trunk moves on
         assert max(paid_after) > min(paid_after)
     else:  # held after the touchdown while the trunk still moved
         assert max(paid_after) == min(paid_after) > 0.0
-    if rule == "flight":  # the held pay is the reported distance, and nothing before the landing
-        assert max(paid_before) == 0.0 and paid_after[0] == pytest.approx(c["k_d"] * m["distance"])
-        assert info["terms"]["r_bonus"] == pytest.approx(c["b"] * (m["max_height"] + m["distance"]))
 
 
-def test_reward_overrides_change_one_run_only():
-    c = rewards.constants("jump_forward", 1, "h_max=0.6, d_max=2")
-    assert (c["h_max"], c["d_max"]) == (0.6, 2.0) and rewards.STAGE1["jump_forward"]["h_max"] == 0.3
-    assert {k: v for k, v in c.items() if k not in ("h_max", "d_max")} == \
-        {k: v for k, v in rewards.STAGE1["jump_forward"].items() if k not in ("h_max", "d_max")}
-    assert rewards.constants("jump_forward", 2, "") == rewards.STAGE2["jump_forward"]
-    assert rewards.constants("jump_forward", 2, {"d_until_landing": "false"})["d_until_landing"] is False
-    for bad, message in [("d_until_landing=maybe", "true or false"), ("hmax=1", "unknown constant 'hmax'"),
-                         ("h_max", "KEY=VALUE"), ("h_max=tall", "needs a number"), ("h_max=nan", "finite")]:
-        with pytest.raises(ValueError, match=message):
-            rewards.constants("jump_forward", 2 if bad.startswith("d_until") else 1, bad)
-    with pytest.raises(ValueError, match="no stage-2 reward"):
-        rewards.constants("moonwalk", 2, "")
-
-
-def test_env_pays_the_changed_stage1_reward():
+def test_env_pays_the_changed_stage1_reward(monkeypatch):
     # The same jump (the committed stage-1 forward jump, no noise) under the table's constants and
-    # under h_f = 0.6, d_f = 2.0: the motion is the same, and each end reward is Eq. r_end-jf plus
-    # the bonus with its own constants
+    # under h_f = 0.6, d_f = 2.0 (a student's edit of rewards.py): the motion is the same, and each
+    # end reward is Eq. (7) plus the bonus with its own constants
     import evaluate
     _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
-    paid, motion = {}, {}
+    paid, motion, table = {}, {}, rewards.STAGE1["jump_forward"]
     for reward in ("", "h_max=0.6,d_max=2.0"):
-        env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward=reward)
+        c = table if not reward else dict(table, h_max=0.6, d_max=2.0)
+        monkeypatch.setitem(rewards.STAGE1, "jump_forward", c)
+        env = Go1Env("jump_forward", springs=springs, obs_noise=False)
         total, info = go1_env.run_episode(env, make(env), seed=0)[:2]
-        c = rewards.constants("jump_forward", 1, reward)
         h_n, d_n = rewards.normalise(env.m_max_z - env.z0, c["h_max"]), rewards.normalise(env.m_max_forward, c["d_max"])
         early = info["reason"] != "time limit"
         expected = rewards.r_end_jf(h_n, env.m_max_abs_pitch, d_n, c) + rewards.r_bonus_jf(h_n, d_n, early, c)
@@ -1271,8 +1287,6 @@ def test_randomization_reproducible_and_in_range():
         for name, (nominal, lo, hi) in go1_env.RANDOMIZATION.items():
             vals = np.atleast_1d(d[name])
             assert np.all((lo <= vals) & (vals <= hi)), name
-    half = go1_env.draw_randomization(np.random.default_rng(0), level=0.5)
-    assert 0.0 <= half["payload_mass"] <= 2.0 and 0.75 <= half["friction"] <= 1.0
 
 
 def test_randomization_payload_adds_weight():
@@ -1324,19 +1338,6 @@ def test_randomization_payload_is_part_of_the_rigid_trunk():
     assert top_heavy < top0 - 0.02
     for env in (nominal, light, heavy):
         env.close()
-
-
-def test_randomization_level_zero_is_nominal():
-    nominal = Go1Env("jump_in_place", seed=5)
-    zero = Go1Env("jump_in_place", seed=5, randomize=True, rand_level=0.0)
-    a, _ = nominal.reset()
-    b, info = zero.reset()
-    assert np.array_equal(a, b) and go1_env.is_nominal(info["randomization"])
-    for k in range(50):
-        act = np.sin(0.2 * k) * np.ones(6)
-        assert np.array_equal(nominal.step(act)[0], zero.step(act)[0])
-    with pytest.raises(ValueError, match="rand_level"):
-        Go1Env("jump_in_place", randomize=True, rand_level=1.5)
 
 
 def test_ars_non_finite_update_stops_and_keeps_checkpoint(tmp_path):
@@ -1465,7 +1466,7 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path,
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
     for attempt in range(3):  # a very slow machine may run past the update before the kill lands
-        proc = subprocess.Popen([PY, *flags, "--run-dir", str(cut), "--overwrite"], cwd=HERE,
+        proc = subprocess.Popen(_command(*flags, "--run-dir", str(cut), "--overwrite"), cwd=HERE,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
         _kill_when(proc, lambda: _checkpoint_update(cut) >= kill_after)
         if _checkpoint_update(cut) == kill_after:
@@ -1493,7 +1494,7 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_pat
              "--minibatch", "64", "--epochs", "1", "--workers", "1", "--bc-steps", "600", "--bc-rounds", "2"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
-    proc = subprocess.Popen([PY, *flags, "--run-dir", str(cut)], cwd=HERE, stdout=subprocess.DEVNULL,
+    proc = subprocess.Popen(_command(*flags, "--run-dir", str(cut)), cwd=HERE, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, start_new_session=True)
     _kill_when(proc, lambda: (cut / "config.json").exists())  # killed in the behaviour cloning
     assert not (cut / "checkpoint.pt").exists()
@@ -1555,11 +1556,11 @@ def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path
         return FullDisk(f) if path.endswith(name + ".tmp") and os.path.exists(run / name) else f
     init = _stage1_file(tmp_path / "s1.npz")
     if learner == "ars":
-        name, main = "checkpoint.npz", ars.main
+        name, main = "checkpoint.npz", lambda a: ars.main(_cli("ars.py", a))
         argv = _ars_args(run, "--max-env-steps", "4000", "--workers", "1", "--select-every", "1",
                          "--select-episodes", "1")[1:]
     elif learner == "ppo":
-        name, main = "checkpoint.pt", ppo.main
+        name, main = "checkpoint.pt", lambda a: ppo.main(_cli("ppo.py", a))
         argv = [*_ppo(init)[1:], "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps", "256",
                 "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
     else:
@@ -1579,11 +1580,11 @@ def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path
     if learner == "ars":
         assert int(np.load(run / name)["c0_iteration"]) == 1
         assert go1_env.load_stage1(str(run / "policy.npz"))[0]["W"].shape == (6, OBS_DIM)
-        ars.main(argv + ["--resume"])  # space freed: the run continues
+        ars.main(_cli("ars.py", argv + ["--resume"]))  # space freed: the run continues
         assert int(np.load(run / name)["c0_iteration"]) >= 3
     elif learner == "ppo":
         assert _checkpoint_update(run) == 1
-        ppo.main(argv + ["--resume"])
+        ppo.main(_cli("ppo.py", argv + ["--resume"]))
         assert _checkpoint_update(run) >= 3
     else:
         assert (run / "e.json").read_text() == "{}"
