@@ -200,6 +200,8 @@ def train(cfg):
     check(cfg)
     cfg = go1_env.with_springs(cfg)
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_seed{cfg.seed}")
+    if not cfg.run_dir:
+        os.makedirs(cfg.out, exist_ok=True)  # runs/ on a fresh clone
     config = common.run_config(cfg, run_dir=run_dir, stage=1,
                                spring_params=go1_env.robot_config(cfg.robot, go1_env.spring_params(vars(cfg))))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)

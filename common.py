@@ -164,6 +164,15 @@ def trim_progress(path, names, key, last):
     write_file(path, lambda f: f.write(out.getvalue().encode()))
 
 
+def check_output(path):
+    """An output's path, before any work: its folder exists and is writable, and it is no folder."""
+    folder = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(folder):
+        raise ValueError(f"cannot write {path}: {folder} {'is not a folder' if os.path.exists(folder) else 'does not exist'}")
+    if os.path.isdir(path) or not os.access(folder, os.W_OK):
+        raise ValueError(f"cannot write {path}: {'it is a folder' if os.path.isdir(path) else 'the folder is read-only'}")
+
+
 RUN_FILES = ("config.json", "progress.csv", "checkpoint.npz", "checkpoint.pt", "policy.npz", "policy.pt")
 
 
@@ -175,6 +184,8 @@ def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
     --overwrite, which replaces this script's files in the folder and nothing else."""
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         raise ValueError(f"run folder {run_dir} is a file")
+    if not os.path.isdir(run_dir):
+        check_output(run_dir)
     saved_path = os.path.join(run_dir, "config.json")
     started = os.path.isfile(saved_path)
     if resume and started:

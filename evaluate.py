@@ -184,10 +184,6 @@ def print_table(report):
 
 
 def write_json(path, obj):
-    try:
-        os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
-    except OSError as e:
-        raise common.write_error(e, path, kept="") from None
     common.write_file(path, lambda f: f.write(json.dumps(obj).encode()), kept="")
 
 
@@ -223,6 +219,8 @@ def main(argv=None):
             return
         if not args.policy:
             raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
+        for path in filter(None, (args.json, args.gif, args.strip)):
+            common.check_output(path)  # before the episodes run
         if args.gui:
             return watch(args.policy, seed=args.seed, springs=springs)
         if args.gif:

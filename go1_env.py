@@ -39,9 +39,7 @@ Episode metrics, measured every physics step (1 kHz), returned in info["metrics"
     apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
 
     python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
-    python go1_env.py --bench    # env policy steps/s vs raw stepSimulation steps/s, reset time
 """
-import argparse
 import contextlib
 import ctypes
 import functools
@@ -50,7 +48,6 @@ import math
 import os
 import sys
 import tempfile
-import time
 from dataclasses import asdict, dataclass, replace
 from types import SimpleNamespace
 
@@ -882,64 +879,7 @@ def open_loop_jump(springs):
     return info["metrics"], info.get("reason")
 
 
-def bench(steps=2000, repeats=3):
-    """Best of `repeats`: Go1Env.step with the homing action plus seeded noise; the lean control
-    loop (the same PD + springs and stepSimulation, nothing else); bare stepSimulation of the same
-    robot from the same settled state (zero torques, restored every 100 steps so that it stays
-    standing); and the reset time."""
-    env = Go1Env("jump_in_place", springs=True, obs_noise=True)
-    p = env.p
-    env_t, raw_t, lean_t, reset_t = [], [], [], []
-    for r in range(repeats):
-        rng = np.random.default_rng(r)
-        env.reset()
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            out = env.step(env.home_action + 0.1 * rng.standard_normal(ACT_DIM))
-            if out[2] or out[3]:
-                env.reset()
-        env_t.append(time.perf_counter() - t0)
-        t0 = time.perf_counter()
-        for _ in range(100):
-            env.reset()
-        reset_t.append((time.perf_counter() - t0) / 100)
-        elapsed = 0.0
-        for _ in range(steps * ACTION_REPEAT // 100):
-            p.restoreState(env._state_id)
-            p.setJointMotorControlArray(env.robot_id, env.joint_ids, pybullet.TORQUE_CONTROL, forces=[0.0] * 12)
-            t0 = time.perf_counter()
-            for _ in range(100):
-                env._step_simulation()
-            elapsed += time.perf_counter() - t0
-        raw_t.append(elapsed)
-        # the lean control loop: the same PD + springs at 1 kHz, no observation, metrics or checks
-        p.restoreState(env._state_id)
-        q_ref = env.action_to_joints(env.home_action).tolist()
-        t0 = time.perf_counter()
-        for _ in range(steps * ACTION_REPEAT):
-            env._physics_step(q_ref, env.kp, env.kd)
-        lean_t.append(time.perf_counter() - t0)
-    env.close()
-    env_rate = steps / min(env_t)
-    raw = steps * ACTION_REPEAT / min(raw_t)
-    lean = steps * ACTION_REPEAT / min(lean_t)
-    reset_ms = 1e3 * min(reset_t)
-    print(f"env:   {env_rate:8.0f} policy steps/s ({env_rate * ACTION_REPEAT:.0f} physics steps/s)")
-    print(f"lean:  {lean:8.0f} physics steps/s of the bare PD + springs loop = {lean / ACTION_REPEAT:.0f} policy steps/s")
-    print(f"raw:   {raw:8.0f} stepSimulation steps/s alone = {raw / ACTION_REPEAT:.0f} policy-step equivalents/s")
-    print(f"ratio env / lean loop: {env_rate * ACTION_REPEAT / lean:.2f}   env / raw stepSimulation: "
-          f"{env_rate * ACTION_REPEAT / raw:.2f}")
-    print(f"reset: {reset_ms:.2f} ms")
-    return {"env": env_rate, "lean": lean, "raw": raw, "reset_ms": reset_ms}
-
-
 def main():
-    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--bench", action="store_true", help="measure env and raw physics speed")
-    args = parser.parse_args()
-    if args.bench:
-        bench()
-        return
     for springs in (False, True):
         m, reason = open_loop_jump(springs)
         print(f"{robot_name(springs):8s} open-loop jump: max_height {m['max_height']:.3f} m, "

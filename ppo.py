@@ -31,7 +31,6 @@ import itertools
 import json
 import math
 import os
-import sys
 import time
 
 import numpy as np
@@ -391,6 +390,8 @@ def train(cfg):
         print(f"note: {note}", flush=True)
     cfg = go1_env.with_springs(cfg, springs)
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage2_seed{cfg.seed}")
+    if not cfg.run_dir:
+        os.makedirs(cfg.out, exist_ok=True)  # runs/ on a fresh clone
     config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(cfg.robot, springs))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
     torch.manual_seed(cfg.seed)

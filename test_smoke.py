@@ -376,7 +376,7 @@ def test_env_stage1_reward_is_sparse():
     env.close()
 
 
-# --- speed (a loose floor; the README's figures come from python go1_env.py --bench) --------------
+# --- speed (a loose floor; NOTES.md has the measured figures) ------------------------------------
 def test_env_is_fast_enough():
     env = Go1Env("jump_in_place")
     env.reset()
@@ -1046,6 +1046,15 @@ def test_unwritable_output_folders(tmp_path):
     assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
     out = run_script("evaluate.py", init, "--episodes", "1", "--json", str(blocker / "e.json"))
     assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
+    # a missing parent folder: one line before any episode runs, and nothing is made
+    missing = tmp_path / "missing"
+    for cmd in (_ars_args(missing / "run"), [*_ppo(init), "--run-dir", str(missing / "run")],
+                ["evaluate.py", init, "--episodes", "1", "--json", str(missing / "e.json")],
+                ["evaluate.py", init, "--gif", str(missing / "e.gif")]):
+        out = run_script(*cmd)
+        assert out.returncode == 2 and f"{missing} does not exist" in out.stderr, (cmd, out.stderr)
+        assert len(out.stderr.strip().splitlines()) == 1 and "episodes" not in out.stdout
+        assert not missing.exists()
 
 
 def test_truncated_policy_files(tmp_path):
