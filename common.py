@@ -7,12 +7,13 @@ import csv
 import errno
 import io
 import json
+import collections
 import multiprocessing as mp
 import os
 import signal
 import sys
-import traceback
-from multiprocessing.connection import wait
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from types import SimpleNamespace
 
 import numpy as np
@@ -212,93 +213,51 @@ def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
 
 
 # --- the worker pool ------------------------------------------------------------------------------
-def _worker(index, conn, make_env, work, parent_ends=()):
-    for end in parent_ends:  # inherited by fork: closed, so that the parent's death reaches us as EOF
-        end.close()
-    env = None
-    try:
-        env = make_env(index)
-        while (msg := conn.recv()) is not None:
-            conn.send(("ok", msg[0], work(env, msg[1])))
-    except (EOFError, KeyboardInterrupt):
-        pass
-    except Exception as e:  # report, then die: the parent stops the run with this message
-        conn.send(("error", index, f"{type(e).__name__}: {e}\n{traceback.format_exc()}"))
-    finally:
-        if env is not None:
-            env.close()
+_world = None  # in a worker process: (its world, the work function)
+
+
+def _start(make_env, work, counter):
+    global _world
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the main process, which closes the pool
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    with counter.get_lock():
+        index, counter.value = counter.value, counter.value + 1
+    _world = (make_env(index), work)
+
+
+def _job(job):
+    return _world[1](_world[0], job)
 
 
 class WorkerPool:
     """n processes, each with its own world make_env(index); a job is answered with work(env, job).
 
-    run() hands jobs out in order to whichever worker is free and returns the results in job
-    order, so a run gives the same results for any number of workers. A worker that dies or
-    raises stops the run within seconds, with its index and error."""
+    run() keeps n jobs in flight and returns the results in job order, so a run gives the same
+    results for any number of workers. A worker that raises or dies stops the run with its error."""
 
     def __init__(self, n, make_env, work):
-        fork = sys.platform.startswith("linux")
-        ctx = mp.get_context("fork" if fork else "spawn")
-        self.procs, self.conns = [], []
-        for i in range(n):
-            parent, child = ctx.Pipe()
-            ends = self.conns + [parent] if fork else ()
-            p = ctx.Process(target=_worker, args=(i, child, make_env, work, ends), daemon=True)
-            p.start()
-            child.close()
-            self.procs.append(p)
-            self.conns.append(parent)
-
-    def _died(self, i):
-        self.procs[i].join(timeout=1.0)
-        return RuntimeError(f"worker {i} died (exit code {self.procs[i].exitcode})")
+        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
+        self.n, self.pool = n, ProcessPoolExecutor(n, ctx, _start, (make_env, work, ctx.Value("i", 0)))
 
     def run(self, jobs, enough=None):
         """jobs: an iterable (endless if enough is given). enough(results) -> True stops handing out
         jobs; the shortest prefix of results for which it holds is returned."""
-        jobs, results, done, busy, next_id, satisfied = iter(jobs), [], {}, {}, 0, False
-
-        def hand_out(i):
-            nonlocal next_id
-            job = next(jobs, None)
-            if job is not None:
-                try:
-                    self.conns[i].send((next_id, job))
-                except OSError:
-                    raise self._died(i) from None
-                busy[i], next_id = next_id, next_id + 1
-            return job is not None
-
-        for i in range(len(self.conns)):
-            if not hand_out(i):
-                break
-        exhausted = len(busy) < len(self.conns)
-        while busy:
-            ready = wait([self.conns[i] for i in busy] + [self.procs[i].sentinel for i in busy], timeout=5.0)
-            for i in list(busy):
-                if self.conns[i] in ready or self.conns[i].poll():
-                    try:
-                        msg = self.conns[i].recv()
-                    except (EOFError, OSError):
-                        raise self._died(i) from None
-                    if msg[0] == "error":
-                        raise RuntimeError(f"worker {msg[1]} failed: {msg[2]}")
-                    done[msg[1]] = msg[2]
-                    del busy[i]
-                    while not satisfied and len(results) in done:
-                        results.append(done.pop(len(results)))
-                        satisfied = enough is not None and enough(results)
-                    if not (satisfied or exhausted):
-                        exhausted = not hand_out(i)
-                elif not self.procs[i].is_alive():
-                    raise self._died(i)
-        return results
+        jobs, results, flying = iter(jobs), [], collections.deque()
+        try:
+            while True:
+                while len(flying) < self.n and (job := next(jobs, None)) is not None:
+                    flying.append(self.pool.submit(_job, job))
+                if not flying:
+                    return results
+                results.append(flying.popleft().result())
+                if enough is not None and enough(results):
+                    for f in flying:  # handed out past what was enough: dropped
+                        f.cancel()
+                    return results
+        except BrokenProcessPool:
+            raise RuntimeError("a worker died; the run stops") from None
+        except Exception as e:
+            raise RuntimeError(f"a worker failed: {type(e).__name__}: {e}") from None
 
     def close(self):
-        for conn in self.conns:
-            with contextlib.suppress(OSError):
-                conn.send(None)
-        for p in self.procs:
-            p.join(timeout=2.0)
-            if p.is_alive():
-                p.terminate()
+        self.pool.shutdown(cancel_futures=True)

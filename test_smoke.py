@@ -997,17 +997,18 @@ def test_failing_or_dead_worker_stops_the_run():
     try:
         bad = {"kind": "linear", "W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
                "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
-        with pytest.raises(RuntimeError, match=r"worker \d failed: ValueError"):
+        with pytest.raises(RuntimeError, match=r"a worker failed: ValueError"):
             pool.run([(bad, 0)])
     finally:
         pool.close()
     pool = common.WorkerPool(2, make, ars.rollout)
     try:
-        os.kill(pool.procs[1].pid, signal.SIGKILL)
         good = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
                 "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
+        assert len(pool.run([(good, 0), (good, 1)])) == 2
+        os.kill(list(pool.pool._processes)[1], signal.SIGKILL)  # one of the two worker processes
         t0 = _time.time()
-        with pytest.raises(RuntimeError, match="worker 1 died"):
+        with pytest.raises(RuntimeError, match="a worker died"):
             pool.run([(good, k) for k in range(6)])
         assert _time.time() - t0 < 30
     finally:
