@@ -91,20 +91,20 @@ def config(**given):
 
 def check(cfg):
     """One sentence for the first bad setting."""
-    if not cfg.init:
-        raise ValueError("--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file")
     common.check_settings(cfg, ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip",
                                 "w_a", "w_b"),
                           ("bc_steps", "bc_epochs", "bc_noise", "imitation_steps", "finetune_steps", "select_every",
                            "patience", "workers"))
-    if cfg.imitation_steps + cfg.finetune_steps <= 0:
-        raise ValueError("the budget imitation_steps + finetune_steps must be positive")
-    if cfg.bc_select and not (cfg.select_every and cfg.bc_steps):
-        raise ValueError("bc_select needs bc_steps and select_every (the fine-tuned networks must be scored too)")
-    if cfg.freeze_norm and not cfg.bc_steps:
-        raise ValueError("freeze_norm needs bc_steps (the normaliser it keeps is the cloning's)")
-    if cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"):
-        raise ValueError(f"h_until_landing is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")
+    for bad, message in (
+            (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
+            (cfg.imitation_steps + cfg.finetune_steps <= 0, "the budget imitation_steps + finetune_steps must be positive"),
+            (cfg.bc_select and not (cfg.select_every and cfg.bc_steps),
+             "bc_select needs bc_steps and select_every (the fine-tuned networks must be scored too)"),
+            (cfg.freeze_norm and not cfg.bc_steps, "freeze_norm needs bc_steps (the normaliser it keeps is the cloning's)"),
+            (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"),
+             f"h_until_landing is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")):
+        if bad:
+            raise ValueError(message)
     go1_env.check_robot(cfg)
 
 
