@@ -43,7 +43,7 @@ from go1_env import ACT_DIM, OBS_DIM, Go1Env, Stage1Controller
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
               restarts=6, restart_frac=0.1)
 RECIPES = {
-    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # 3 restarts of 15 %: springs seeds 1-3 0.69 / 0.86 / 0.95 m
+    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # springs seeds 1 / 2: 0.88 / 0.81 m
     "jump_forward": SEARCH | dict(max_env_steps=1_800_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
     "backflip": SEARCH | dict(max_env_steps=1_800_000),
@@ -63,7 +63,8 @@ def check(cfg):
     common.check_settings(cfg, ("n_directions", "n_top", "max_env_steps", "step_size", "delta_std", "restarts",
                                 "select_every", "select_episodes"), ("workers", "eval_episodes"))
     if not 0.0 < cfg.restart_frac * cfg.restarts <= 1.0:
-        raise ValueError("restart_frac must be such that the restarts fit the budget")
+        raise ValueError(f"the restarts must fit the budget: restarts x restart_frac = {cfg.restarts} x "
+                         f"{cfg.restart_frac} = {cfg.restarts * cfg.restart_frac:g}, at most 1")
     if cfg.n_top > cfg.n_directions:
         raise ValueError(f"n_top ({cfg.n_top}) cannot exceed n_directions ({cfg.n_directions})")
     go1_env.check_robot(cfg)
@@ -201,6 +202,7 @@ def train(cfg):
     cfg = go1_env.with_springs(cfg)
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_seed{cfg.seed}")
     if not cfg.run_dir:
+        common.check_output(cfg.out)
         os.makedirs(cfg.out, exist_ok=True)  # runs/ on a fresh clone
     config = common.run_config(cfg, run_dir=run_dir, stage=1,
                                spring_params=go1_env.robot_config(cfg.robot, go1_env.spring_params(vars(cfg))))

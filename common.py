@@ -23,9 +23,9 @@ RUN = dict(task="jump_in_place", robot="springs", seed=1, obs_noise=True, random
            k_calf=None, spring_damping=None, workers=0, out="runs", run_dir="", resume=False, overwrite=False)
 HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run
 NOT_SETTINGS = HOW_STARTED + ("run_dir",)  # may change on --resume
-HELP = dict(robot="springs | rigid", seed="seeds every episode, direction and weight of the run",
+HELP = dict(run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>_seed<seed>)", robot="springs | rigid", seed="seeds every episode, direction and weight of the run",
             obs_noise="white observation noise (Sec. III-A)", randomize="domain randomisation (Table II)",
-            k_hip="[N m/rad] spring stiffness (springs robot)", k_thigh="[N m/rad]", k_calf="[N m/rad]",
+            k_hip="[N m/rad] spring stiffness (springs robot; default: springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]",
             spring_damping="[N m s/rad] c of every active spring", workers="rollout processes (0: one per core)",
             out="parent of the default run folder", resume="continue the run folder's run (the same settings)",
             overwrite="replace the run folder's files")
@@ -43,11 +43,30 @@ def settings(defaults, recipes, **given):
     return SimpleNamespace(**(s | given))
 
 
+class OneLineParser(argparse.ArgumentParser):
+    """argparse whose errors are one line (the usage block stays for --help)."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (--help lists the flags)\n")
+
+
+def recipe_help(defaults, recipes, flags):
+    """--help's list of the settings --set changes, with each task's value where they differ."""
+    lines = []
+    for key in (k for k in defaults | recipes[next(iter(recipes))] if k not in flags):
+        values = {task: (defaults | r)[key] for task, r in recipes.items()}
+        shown = ({str(v) for v in values.values()} if len(set(map(str, values.values()))) == 1
+                 else [f"{t} {v}" for t, v in values.items()])
+        lines.append(f"{key}={', '.join(shown)}")
+    return "settings for --set (the recipe's values): " + "; ".join(lines)
+
+
 def parse_args(argv, description, defaults, recipes, flags, help_=None):
     """The names in `flags` are flags; --set KEY=VALUE,... changes any other setting (the recipe's)."""
-    parser = argparse.ArgumentParser(description=description)
+    parser = OneLineParser(description=description, epilog=recipe_help(defaults, recipes, flags))
     for name in flags:
-        value, flag, text = defaults[name], "--" + name.replace("_", "-"), (HELP | (help_ or {})).get(name)
+        value, flag, text = defaults[name], "--" + name.replace("_", "-"), (HELP | (help_ or {})).get(name, "")
+        text += f" (default: {value})" if value not in (None, "") else ""
         if isinstance(value, bool):
             parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=value, help=text)
         else:
@@ -59,7 +78,9 @@ def parse_args(argv, description, defaults, recipes, flags, help_=None):
     for item in filter(None, args.pop("set").split(",")):
         key, _, text = item.partition("=")
         key = key.strip()
-        if key not in base or key in flags or not text:
+        if key in flags:
+            raise ValueError(f"--set {key}: {key} is a flag of its own, --{key.replace('_', '-')}")
+        if key not in base or not text:
             raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({', '.join(sorted(set(base) - set(flags)))})"
                              f", not {item!r}")
         kind = type(base[key])

@@ -1,8 +1,8 @@
 """Evaluate a policy file of either stage: episode metrics, a JSON report, optionally a GIF.
 
-    python evaluate.py results/jump_in_place_springs/stage1.npz --episodes 20 --seed 1000 \
-        --json results/jump_in_place_springs/eval_stage1.json
-    python evaluate.py results/jump_in_place_springs/stage1.npz --gif jump.gif
+    python evaluate.py results/jump_in_place_springs/seed1/stage1.npz --episodes 20 --seed 1000 \
+        --json /tmp/eval_stage1.json
+    python evaluate.py results/jump_in_place_springs/seed1/stage2.pt --gif jump.gif
 
 Episodes run with observation noise (as in training) and seeds seed, seed+1, ... which training
 never uses (training seeds its episodes from a hash of (seed, iteration, job)). The JSON holds
@@ -27,8 +27,7 @@ SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps
 
 def load_policy(path):
     """-> (kind of stage, meta, act function factory). Stage 1 files are .npz, stage 2 .pt."""
-    if not os.path.isfile(path):
-        raise PolicyFileError(f"policy file {path} does not exist")
+    go1_env.check_policy_path(path, ".pt" if path.endswith(".pt") else ".npz")
     if path.endswith(".pt"):
         import ppo  # torch only when a stage-2 file is asked for
         return ppo.load_stage2_runner(path)
@@ -213,12 +212,15 @@ def main(argv=None):
             raise ValueError(f"--episodes must be positive, got {args.episodes}")
         if args.compare:
             groups = [[p for p in g.split(",") if p] for g in args.compare]
+            lines = compare(groups, args.episodes, args.seed, obs_noise=not args.no_noise, randomize=args.randomize,
+                            springs=springs)
             print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
-            print("\n".join(compare(groups, args.episodes, args.seed, obs_noise=not args.no_noise,
-                                     randomize=args.randomize, springs=springs)))
+            print("\n".join(lines))
             return
         if not args.policy:
             raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
+        if args.strip and not args.gif:
+            raise ValueError("--strip comes with --gif (the strip is made from the GIF's frames)")
         for path in filter(None, (args.json, args.gif, args.strip)):
             common.check_output(path)  # before the episodes run
         if args.gui:

@@ -640,7 +640,7 @@ BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
 FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
 BACKFLIP_TUCK = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])  # thighs up, calves folded
 # [rad] backward rotation that ends the tuck. With the authors' 5 pi / 8 (1.96 rad), ARS found a
-# flip that over-rotated onto a knee in 10 of 20 evaluation episodes (measured, see README);
+# flip that over-rotated onto a knee in 10 of 20 evaluation episodes (measured, see NOTES.md);
 # untucking at 1.2 rad slows the turn sooner, and ARS with the same budget found one that lands.
 BACKFLIP_TUCK_UNTIL = 1.2
 
@@ -767,7 +767,8 @@ def with_springs(cfg, base=None):
 
 def check_spring_flags(robot, given):
     if robot != "springs" and any(given.get(flag) is not None for flag in SPRING_FLAGS):
-        raise ValueError("the spring flags (--k-hip, --k-thigh, --k-calf, --spring-damping) need --robot springs")
+        raise ValueError("the spring flags (--k-hip, --k-thigh, --k-calf, --spring-damping) are for the springs robot, "
+                         "not the rigid one")
 
 
 def check_robot(cfg):
@@ -781,9 +782,9 @@ def check_robot(cfg):
 def check_file_matches(path, meta, task, robot):
     """A policy file's task and robot against the ones asked for (None: any)."""
     if task is not None and meta["task"] != task:
-        raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task}")
+        raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task} (--task {meta['task']})")
     if robot is not None and meta["robot"] != robot:
-        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot}")
+        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} (--robot {meta['robot']})")
 
 
 def robot_config(robot, params):
@@ -815,10 +816,18 @@ def trained_springs(path, meta, given=None):
     return params, notes
 
 
+def check_policy_path(path, ext):
+    """A policy file's path: a file, with the extension of its stage (.npz stage 1, .pt stage 2)."""
+    if not os.path.isfile(path):
+        raise PolicyFileError(f"{path} is a folder, not a policy file" if os.path.isdir(path) else
+                              f"policy file {path} does not exist")
+    if not path.endswith(ext):
+        raise PolicyFileError(f"{path} is not a stage-{1 if ext == '.npz' else 2} policy file (those end in {ext})")
+
+
 def load_stage1(path, task=None, robot=None):
     """Read a stage-1 policy file; checks its kind, task, robot and shapes. -> (params, meta)."""
-    if not os.path.isfile(path):
-        raise PolicyFileError(f"policy file {path} does not exist")
+    check_policy_path(path, ".npz")
     try:
         with np.load(path, allow_pickle=False) as f:
             data = {k: f[k] for k in f.files}

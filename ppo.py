@@ -1,6 +1,6 @@
 """Stage 2: PPO refines the stage-1 jump (paper Sec. II-B-2; its reward: Sec. III-D-2b).
 
-One network, three phases:
+One network, three phases (the jumps' recipes skip phase 1: imitation_steps 0; the pronk's runs it):
   0. behaviour cloning (not in the paper): the actor's mean regressed onto the stage-1 actions, in
      DAgger rounds (round 1 driven by stage 1, the rest by the network) with DART action noise.
   1. imitation (Sec. II-B-2): r_ini = w_a exp(-w_b ||a - a_ars||^2), where a_ars is what the stage-1
@@ -9,7 +9,7 @@ One network, three phases:
   2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV; discount gamma.
 The network sees the flight flag b (16-D observation) and acts alone: no selector, no filter.
 
-PPO (Eq. (2); Schulman et al. 2017), per update:
+PPO (Schulman et al. 2017) trains the policy of Eq. (2), a network NN(s), per update:
     collect >= rollout_steps transitions (whole episodes) with pi_old
     A_t = GAE(gamma, lambda), R_t = A_t + V(s_t)        an early end is a true end (V(s_T) = 0);
                                                         the time limit bootstraps with V(s_T)
@@ -78,7 +78,8 @@ RECIPES = {
 PPO = dict(minibatch=128, epochs=10, gamma=0.999, gamma_imitation=0.9, gae_lambda=0.95, clip=0.1, vf_coef=0.5,
            max_grad_norm=0.5, imitation_target=0.1, w_a=0.1, w_b=2.0)
 DEFAULTS = common.RUN | dict(init="") | PPO
-HELP = dict(task="jump_in_place | jump_forward | pronk | backflip", init="the stage-1 policy file to start from")
+HELP = dict(task="jump_in_place | jump_forward | pronk | backflip",
+            init="the stage-1 policy file to start from (required)")
 FLAGS = ("task", "robot", "init", "seed", "obs_noise", "randomize", "k_hip", "k_thigh", "k_calf", "spring_damping",
          "workers", "out", "run_dir", "resume", "overwrite")
 HIDDEN = (64, 64)
@@ -97,10 +98,12 @@ def check(cfg):
                            "patience", "workers"))
     for bad, message in (
             (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
-            (cfg.imitation_steps + cfg.finetune_steps <= 0, "the budget imitation_steps + finetune_steps must be positive"),
+            (cfg.imitation_steps + cfg.finetune_steps <= 0,
+             "the budget imitation_steps + finetune_steps must be positive"),
             (cfg.bc_select and not (cfg.select_every and cfg.bc_steps),
              "bc_select needs bc_steps and select_every (the fine-tuned networks must be scored too)"),
-            (cfg.freeze_norm and not cfg.bc_steps, "freeze_norm needs bc_steps (the normaliser it keeps is the cloning's)"),
+            (cfg.freeze_norm and not cfg.bc_steps,
+             "freeze_norm needs bc_steps (the normaliser it keeps is the cloning's)"),
             (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"),
              f"h_until_landing is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")):
         if bad:
@@ -115,7 +118,7 @@ def mlp(n_in, n_out):
 
 
 class ActorCritic(nn.Module):
-    """Gaussian policy with a state-independent log std, and a value network."""
+    """Eq. (2)'s policy: a Gaussian around NN(s) with a state-independent log std; and a value network."""
 
     def __init__(self, obs_dim=OBS_DIM_FLIGHT, act_dim=ACT_DIM, log_std_init=-1.0, critic_extra=0):
         super().__init__()
@@ -199,7 +202,7 @@ def gae(rewards_, values, last_value, gamma, lam):
 
 
 def ppo_loss(new_logp, old_logp, adv, clip):
-    """Clipped surrogate, Eq. (2): -mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A))."""
+    """Clipped surrogate (Schulman et al. 2017): -mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A))."""
     ratio = torch.exp(new_logp - old_logp)
     return -torch.min(ratio * adv, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * adv).mean()
 
@@ -342,7 +345,7 @@ def behaviour_cloning(cfg, model, norm, pool, score=None):
 
 
 def learn(cfg, model, opt, parts, gamma, update):
-    """One PPO update on a rollout (Eq. (2)); -> (pg losses, value losses)."""
+    """One PPO update on a rollout; -> (pg losses, value losses)."""
     advs, rets = zip(*(gae(p["rewards"], p["values"], p["last_value"], gamma, cfg.gae_lambda) for p in parts))
     cat = lambda k: torch.as_tensor(np.concatenate([p[k] for p in parts]), dtype=torch.float32)  # noqa: E731
     obs_b, crit_b, act_b, logp_b = cat("obs"), cat("critic_in"), cat("actions"), cat("logp")
@@ -391,6 +394,7 @@ def train(cfg):
     cfg = go1_env.with_springs(cfg, springs)
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage2_seed{cfg.seed}")
     if not cfg.run_dir:
+        common.check_output(cfg.out)
         os.makedirs(cfg.out, exist_ok=True)  # runs/ on a fresh clone
     config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(cfg.robot, springs))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
@@ -529,8 +533,7 @@ def save_policy(path, model, norm, task, robot, config):
 
 def load_policy(path, task=None, robot=None):
     """-> (actor layers as numpy, obs_mean, obs_std, meta); checks format, task, robot, sizes."""
-    if not os.path.isfile(path):
-        raise PolicyFileError(f"policy file {path} does not exist")
+    go1_env.check_policy_path(path, ".pt")
     try:
         obj = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as e:

@@ -50,7 +50,7 @@ STAGE1.update({
     ),
 })
 
-# Back-flip, changed here from the authors' (measured, see README): their b = 0.2 is paid to every
+# Back-flip, changed here from the authors' (measured, see NOTES.md): their b = 0.2 is paid to every
 # episode without early termination, so a flip that lands scores 2.0 and one that over-rotates onto
 # a knee 1.8: ARS and its selection hardly prefer landing (the flip found with it landed 85 %). The
 # paper calls b "a bonus if the episode ends successfully": here it is paid only when the flip lands
@@ -80,7 +80,7 @@ STAGE2 = {
 }
 
 
-# Jump in place, changed here from Table IV (measured, see README): with a_h 0.01 and h_min 0.29,
+# Jump in place, changed here from Table IV (measured, see NOTES.md): with a_h 0.01 and h_min 0.29,
 # r_h pays the standing robot (0.328 m springs, 0.309 m rigid) every step, and over a 3 s episode
 # standing still earns 3.22 against 2.57 for the stage-1 jump of 0.87 m; PPO fine-tuning then
 # lowers the jump. h_min 0.45 clears the tallest stance the legs allow (about 0.39 m), which is
@@ -89,7 +89,7 @@ STAGE2 = {
 # h_min=0.29.
 STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 
-# Jump forward, changed here from Table IV (measured, see README): with d = x - x0 paid at every
+# Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every
 # step, PPO fine-tuning learns to hop forward three to ten times, each hop short (first jump 0.33-
 # 0.56 m against stage 1's 0.86 m), because every hop adds to d. The task is one jump, so d (in r_d
 # and in the end bonus's d_bar) stops growing when the first jump lands: the travel held from then
@@ -233,52 +233,53 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), j
 
 # --- stage 2: dense per-step rewards (Eq. (8)-(12)) ---------------------------------------------
 def r_h(h, c):
-    """a_h h if h_min <= h <= h_max, else 0."""
+    """Eq. (9): a_h h if h_min <= h <= h_max, else 0."""
     return c["a_h"] * h if c["h_min"] <= h <= c["h_max"] else 0.0
 
 
 def r_c(f, c):
-    """-a_c f if f >= f_min, else 0 (the whole average force once past the threshold)."""
+    """Eq. (10): -a_c f if f >= f_min, else 0 (the whole average force once past the threshold)."""
     return -c["a_c"] * f if f >= c["f_min"] else 0.0
 
 
 def r_d_jip(d, c):
-    """g_d(d): stay where you started."""
+    """Eq. (11), jump in place: g_d(d), stay where you started."""
     return kernel(d, c["a_d"], c["b_d"])
 
 
 def r_d_jf(d, c):
-    """k_d d, d clipped to [0, d_max]: go forward."""
+    """Eq. (11), jump forward: k_d d, d clipped to [0, d_max]: go forward."""
     return c["k_d"] * min(max(d, 0.0), c["d_max"])
 
 
 def r_s(delta_tau, c):
-    """g_s(|delta tau|): smooth torques; delta_tau (6,) torque change between policy steps [N m]."""
+    """g_s(|delta tau|) (the text after Eq. (11)): smooth torques; delta_tau (6,) torque change between
+    policy steps [N m]."""
     return kernel(float(np.linalg.norm(delta_tau)), c["a_s"], c["b_s"])
 
 
 def r_theta(theta, c):
-    """g_theta(theta): keep the trunk level."""
+    """g_theta(theta) (the text after Eq. (11)): keep the trunk level."""
     return kernel(theta, c["a_theta"], c["b_theta"])
 
 
 def r_bonus2_jip(h_bar, early, c):
-    """0 without early termination, -m h_bar otherwise."""
+    """Eq. (12), jump in place: 0 without early termination, -m h_bar otherwise."""
     return -c["m"] * h_bar if early else 0.0
 
 
 def r_bonus2_jf(h_bar, d_bar, early, c):
-    """b (h_bar + d_bar) without early termination, 0 otherwise."""
+    """Eq. (12), jump forward: b (h_bar + d_bar) without early termination, 0 otherwise."""
     return 0.0 if early else c["b"] * (h_bar + d_bar)
 
 
 def r_p(energy, c):
-    """g_p(E): little motor energy [J] per step (Appendix B-1)."""
+    """Eq. (15): g_p(E), little motor energy [J] per step (Appendix B-1)."""
     return kernel(energy, c["a_p"], c["b_p"])
 
 
 def r_j(p_jumps, c):
-    """w_j p_avg [g_s(S(p_j)) + l_j], paid when a jump lands; w_j = 0 if that jump is below `good`.
+    """Eq. (15): w_j p_avg [g_s(S(p_j)) + l_j], paid when a jump lands; w_j = 0 if that jump is below `good`.
     g_s is taken as the identity on S in [0, 1] (the paper gives no constants): even jumps pay more."""
     if not p_jumps or p_jumps[-1] < c["good"]:
         return 0.0
@@ -286,7 +287,7 @@ def r_j(p_jumps, c):
 
 
 def r_theta_backflip(back_pitch, c):
-    """a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1) (Appendix B-2)."""
+    """a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1) (Appendix B-2, after Eq. (16))."""
     return c["a_theta"] * normalise(back_pitch, 2 * math.pi)
 
 
@@ -306,13 +307,13 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
         raise ValueError(f"no stage-2 reward for task {task!r}; known: {sorted(STAGE2)}")
     c = STAGE2[task] if c is None else c
     terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c)}
-    if task == "backflip":  # no r_d; pitch rewarded, not penalised
+    if task == "backflip":  # Appendix B-2: no r_d; pitch rewarded, not penalised; the bonus of Eq. (17)
         terms["r_theta"] = r_theta_backflip(back_pitch, c)
         theta_n = normalise(max_back_pitch, 2 * math.pi)
         terms["r_bonus"] = (0.0 if early else c["w_bonus"] * h_bar * theta_n) if done else 0.0
         return sum(terms.values()), terms
     terms["r_theta"] = r_theta(theta, c)
-    if task == "pronk":
+    if task == "pronk":  # not in the paper: Eq. (8) without r_d and r_bonus (one jump's terms), r_p and r_j added
         terms["r_p"] = r_p(energy, c)
         terms["r_j"] = 0.0 if landed_jumps is None else r_j(
             [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps], c)

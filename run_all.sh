@@ -24,11 +24,15 @@ LINES1="jump_in_place_springs jump_in_place_rigid pronk_springs jump_forward_spr
   backflip_rigid" LINES2="jump_forward_springs jump_forward_rigid jump_in_place_springs jump_in_place_rigid pronk_springs
   backflip_springs"
 for m in $MOTIONS; do
-  [[ "$m" = all || " $(echo $LINES1) " == *" ${m%_rand} "* ]] || die "unknown motion '$m' in MOTIONS; choose from: $(echo $LINES1)"
+  [[ "$m" = all || " $(echo $LINES1) " == *" ${m%_rand} "* ]] ||
+    die "unknown motion '$m' in MOTIONS; choose from: $(echo $LINES1)"
 done
 EVAL="--episodes 20 --seed 1000" RAND="--randomize --episodes 50 --seed 5000"  # seeds training never uses
 if [ "$SMOKE" = 1 ]; then EVAL="--episodes 1 --seed 1000" RAND="--randomize --episodes 1 --seed 5000"; fi
 if [ "$DRY_RUN" != 1 ]; then mkdir -p "$RUN/eval" "$RESULTS_DIR"; fi
+for s in $STAGES; do
+  [[ " stage1 stage2 rand eval report " == *" $s "* ]] || die "unknown stage '$s'; choose from: stage1 stage2 rand eval report"
+done
 want() { [[ " $STAGES " == *" $1 "* ]]; }
 motion() { [ "$MOTIONS" = all ] || [[ " $MOTIONS " == *" ${1%_rand} "* ]]; }  # _rand goes with its motion
 t0=$SECONDS
@@ -142,4 +146,4 @@ if want report; then
   if [ "$DRY_RUN" != 1 ]; then python report.py "$RESULTS_DIR"; fi
   took report
 fi
-echo "done: $RESULTS_DIR"
+if [ "$DRY_RUN" = 1 ]; then echo "dry run: nothing was trained or written"; else echo "done: $RESULTS_DIR"; fi

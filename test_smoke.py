@@ -334,7 +334,7 @@ def test_stage1_jump_forward_by_hand():
 
 def test_stage2_terms_by_hand():
     c = rewards.STAGE2["jump_in_place"]
-    assert rewards.r_h(0.8, c) == pytest.approx(0.05 * 0.8)  # a_h, h_min changed from Table V
+    assert rewards.r_h(0.8, c) == pytest.approx(0.05 * 0.8)  # a_h, h_min changed from Table IV
     assert rewards.r_h(0.2, c) == 0.0 and rewards.r_h(1.4, c) == 0.0
     assert rewards.r_h(0.33, c) == 0.0 and rewards.r_h(0.40, c) == 0.0  # standing earns no height
     assert rewards.r_c(900.0, c) == pytest.approx(-1.5e-4 * 900)
@@ -527,8 +527,11 @@ def test_ars_end_to_end_and_resume(tmp_path):
     (["--set", "n_directionz=2"], "KEY a recipe setting"),
     (["--set", "n_directions=two"], "takes a whole number"),
     (["--set", "n_directions=2.5"], "takes a whole number"),
-    (["--set", "seed=3"], "KEY a recipe setting"),  # a flag of its own
+    (["--set", "seed=3"], "seed is a flag of its own, --seed"),
     (["--set", "step_size"], "KEY=VALUE"),
+    (["--set", "restarts=20"], "restarts x restart_frac = 20 x"),
+    (["--seed", "x"], "invalid int value"),  # argparse's own errors are one line too
+    (["--n-top", "1", "--max-env-steps", "1", "--no-such-flag"], "unrecognized arguments"),
 ])
 def test_ars_bad_input(tmp_path, flags, message):
     out = run_script(*_ars_args(tmp_path / "x"), *flags)
@@ -866,6 +869,8 @@ def test_a_bad_seeds_value_stops_the_chain_before_anything_runs(tmp_path):
         assert not (tmp_path / "run").exists()
     out = _chain(MOTIONS="jump_in_place_springs jump_sideways", RUN=str(tmp_path / "run"), DRY_RUN="1")
     assert out.returncode == 2 and "unknown motion 'jump_sideways'" in out.stderr and out.stdout == ""
+    out = _chain(STAGES="stage1 stage3", RUN=str(tmp_path / "run"), DRY_RUN="1")
+    assert out.returncode == 2 and "unknown stage 'stage3'" in out.stderr and out.stdout == ""
     assert len(_chain_commands(SEEDS=" 3 ")) == 13 and len(_chain_commands(MOTIONS="jump_in_place_springs_rand")) == 0
     assert not os.path.exists(os.path.join(HERE, "runs", "never-made"))
 
@@ -1633,7 +1638,7 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "does not record its springs" in err[0]
     # the rigid robot has no springs to set
-    with pytest.raises(ValueError, match="need --robot springs"):
+    with pytest.raises(ValueError, match="are for the springs robot"):
         evaluate.evaluate(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"), 1, springs={"k_calf": 30.0})
 
 
