@@ -12,7 +12,8 @@ The algorithm, one iteration:
     theta <- theta + alpha / (b sigma_R) sum_top (r_k+ - r_k-) delta_k
     update (mu, sigma) with every state visited in the iteration
 
-The ARS paper's symbols -> names here: N n_directions, b n_top, alpha step_size, nu delta_std.
+The ARS paper's symbols -> names here: N n_directions, b n_top (not Eq. (1)'s bias b), alpha step_size,
+nu delta_std.
 
     python ars.py --task jump_in_place --robot springs --seed 1
     python ars.py --task jump_in_place --robot springs --seed 1 --resume    # continue a killed run
@@ -283,9 +284,9 @@ def train(cfg):
 
 
 def main(argv=None):
+    tasks = {"task": " | ".join(RECIPES)}
     common.main("ars.py", lambda: train(common.parse_args(argv, "Stage 1: ARS for the Go1 jumps (see the docstring).",
-                                                          DEFAULTS, RECIPES, FLAGS, {"task": "jump_in_place | "
-                                                                                     "jump_forward | pronk | backflip"})))
+                                                          DEFAULTS, RECIPES, FLAGS, tasks)))
 
 
 if __name__ == "__main__":

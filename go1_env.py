@@ -100,7 +100,7 @@ LEGS = ("FR", "FL", "RR", "RL")
 JOINT_NAMES = tuple(f"{leg}_{j}_joint" for leg in LEGS for j in ("hip", "thigh", "calf"))
 FOOT_NAMES = tuple(f"{leg}_foot" for leg in LEGS)
 HOME_Q = np.tile([0.0, math.pi / 4, -math.pi / 2], 4)  # (12,) homing pose [rad]
-TORQUE_LIMIT = np.tile([23.7, 23.7, 33.55], 4)  # (12,) motor torque clip [N m]
+TORQUE_LIMIT = np.tile([23.7, 23.7, 33.55], 4)  # (12,) motor torque clip [N m]: the authors' (the URDF's calf: 35.55)
 TORQUE_LIMIT_LIST = TORQUE_LIMIT.tolist()
 KP = {True: np.full(12, 75.0), False: np.tile([55.0, 60.0, 60.0], 4)}  # springs -> gains
 KD = {True: np.tile([0.8, 1.0, 1.0], 4), False: np.tile([0.8, 1.0, 1.0], 4)}
@@ -116,6 +116,8 @@ OBS_NOISE_STD = np.array([0.0032, 0.04, 0.028]
                          + [0.0002, 0.0013, 0.0025] * 2 + [0.06] * 6)  # (15,) white noise std
 
 # --- action (Sec. III-B) -----------------------------------------------------------------------
+# a = -1 and +1 map to these joint targets: the authors' ranges, narrower than the URDF's joint limits
+# (hip +-1.05, thigh -0.66..2.97, calf -2.72..-0.84 rad) that Sec. III-B names
 ACT_DIM = 6
 HIP_RANGE = (-0.2, 0.2)  # [rad]
 THIGH_RANGE = (math.pi / 4 - 0.5, math.pi / 4 + 0.5)  # [rad]
@@ -784,7 +786,8 @@ def check_file_matches(path, meta, task, robot):
     if task is not None and meta["task"] != task:
         raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task} (--task {meta['task']})")
     if robot is not None and meta["robot"] != robot:
-        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} (--robot {meta['robot']})")
+        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} "
+                              f"(--robot {meta['robot']})")
 
 
 def robot_config(robot, params):

@@ -51,7 +51,8 @@ torch.set_num_threads(1)
 # frozen after the cloning (measured on the back-flip: moved by 50 k steps of the clone's own
 # rollouts, it took the clone from 60 % to 10 % flips), the best-scored network kept, and the early
 # stop. h_until_landing: r_h pays nothing once the first jump has landed (the rigid jump in place
-# otherwise learned a second jump after landing that crashed 80 % of the time).
+# otherwise learned a second jump after landing that crashed 80 % of the time). The paper's "batch size
+# 4096" (Sec. IV-A) is read as rollout_steps, the transitions of one update, cut in minibatches of 128.
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             imitation_steps=0, finetune_steps=2_000_000, freeze_norm=True, rollout_steps=4096, lr=2e-4,
             select_every=10, select_episodes=8, patience=15, critic_privileged=False, h_until_landing=True)

@@ -5,8 +5,10 @@ Every reward is a total plus a dict of its named terms, so each term can be logg
 without PyBullet. The weights live in two tables, STAGE1 (Table III) and STAGE2 (Table IV); the
 rest of the project reads constants only from there.
 
-Kernel (Eq. (3)):  g(x) = a exp(-b |x|).
-Normalisation (Eq. (4)):  h_n = clip(h_bar / h_max, 0, 1), d_n likewise.
+Kernel (Eq. (3)):  g(x) = a exp(-b |x|); stage 1's pitch and drift use a exp(-x^2 / b) instead, as the
+authors' code did (gauss_kernel).
+Normalisation (Eq. (4)):  h_n = clip(h_bar / h_max, 0, 1), d_n likewise. h_bar is the trunk's rise over its
+start height in stage 1 and its largest absolute height in stage 2.
 
 Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. (5)-(7)).
 Stage 2 is dense: r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12)).

@@ -2,14 +2,15 @@
 
 A spring sits beside each thigh and calf motor and acts on the *measured* joint angle:
 
-    tau_s = -k (q - q0) - c qdot          (Appendix A; the paper writes the commanded angle,
-                                           a physical spring feels the measured one)
+    tau_s = -k (q - q0) - c qdot          (Appendix A writes k (q_ref - q0) + c qdot_ref: the commanded
+                                           angle, and the opposite sign convention; a physical
+                                           spring feels the measured angle and pushes back)
 
 It is compression-only: the thigh spring pushes back only while q >= q0 (thigh swung back past
 its rest angle, i.e. the leg crouched), the calf spring only while q <= q0 (knee folded past its
 rest angle). On the other side k = c = 0. The spring torque is added to the clipped motor torque
-and is itself not clipped. At the homing calf angle -pi/2 the calf spring is preloaded with
-30 * 0.3 = +9 N m.
+and is itself not clipped. At the homing calf angle -pi/2, 0.3 rad past the calf's rest angle, the
+calf spring (k 30 N m/rad) is preloaded with 30 * 0.3 = +9 N m.
 
 Joint order is the robot's: FR, FL, RR, RL legs, each (hip, thigh, calf), 12 joints in all.
 
