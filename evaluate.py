@@ -175,8 +175,10 @@ def print_table(report):
     s = report["summary"]
     print(f"{report['task']} / {report['robot']} / stage {report['stage']}: "
           f"{len(report['episodes'])} episodes with observation noise")
-    print(f"max_height is the highest trunk height [m] (standing: {go1_env.STANDING_Z[report['robot']]:.2f} m); "
-          f"distance the forward travel [m]; landing_force [N]; std is the spread over the episodes")
+    print(f"max_height: the highest trunk height [m] (standing: {go1_env.STANDING_Z[report['robot']]:.2f} m); "
+          f"distance: the first flight's travel from take-off to touchdown [m] (pronk: the episode's); "
+          f"landing_force [N]; rotation: the pitch turned [rad]; return: the reward of the file's stage; "
+          f"std: the spread over the episodes")
     print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
     for key in SUMMARY_METRICS + ("return",):
         print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")

@@ -1736,6 +1736,9 @@ def test_compare_reports_medians_and_paired_differences():
         evaluate.compare([a, b[:1]], episodes=1)
 
 
+DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0}
+
+
 def test_the_committed_runs_of_a_task_share_one_recipe():
     # every committed config of one task and stage agrees on every setting but the robot (its springs
     # included), the seed and the file paths; the springs robot is springs.py's own in every run
@@ -1746,6 +1749,8 @@ def test_the_committed_runs_of_a_task_share_one_recipe():
         c = json.load(open(path))
         if c["robot"] == "springs":
             assert c["spring_params"] == dataclasses.asdict(SpringParams()), path
+        for key, value in DELETED_SETTINGS.items():  # a run from before an option went: it had today's behaviour
+            assert c.pop(key, value) == value, (path, key)
         setting = {k: v for k, v in c.items() if k not in robot_keys | {"seed", "run_dir", "init"}}
         groups.setdefault((c["task"], c["randomize"], os.path.basename(path)), []).append((path, setting))
     assert groups, "no committed recipe runs"
