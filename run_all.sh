@@ -73,7 +73,7 @@ finish() {  # finish N RUN_FOLDER OUT EXT LOG: the run's files into the results,
 
 # --- training: `train N MOTION [flags]` runs stage N of a task_robot line for every seed -------------
 train() {
-  local n=$1 name=$2 line=${2%_rand} seed ext=npz script=ars.py set=(--set max_env_steps=600); shift 2
+  local n=$1 name=$2 line=${2%_rand} seed ext=npz script=ars.py set=(--set max_env_steps=600,n_directions=2,n_top=1,select_episodes=2); shift 2
   motion "$name" || return 0
   if [ "$n" = 2 ]; then
     ext=pt script=ppo.py

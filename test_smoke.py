@@ -854,8 +854,8 @@ def test_the_recipe_table_is_the_only_source_of_settings():
         flags = {w for w in words if w.startswith("--")}
         assert flags <= {"--task", "--robot", "--seed", "--init", "--workers", "--run-dir", "--resume", "--set"}, flags
         changed = {item.split("=")[0] for item in words[words.index("--set") + 1].split(",")}
-        assert changed <= {"max_env_steps", "bc_steps", "bc_rounds", "imitation_steps", "finetune_steps",
-                           "rollout_steps", "select_episodes"}, changed  # SMOKE's budgets, the same for every line
+        assert changed <= {"max_env_steps", "n_directions", "n_top", "bc_steps", "bc_rounds", "imitation_steps",
+                           "finetune_steps", "rollout_steps", "select_episodes"}, changed  # SMOKE's sizes
 
 
 def test_a_bad_seeds_value_stops_the_chain_before_anything_runs(tmp_path):
