@@ -166,7 +166,7 @@ class Search:
 
 
 def iterate(cfg, pool, search, c):
-    """One ARS iteration of search c (the algorithm above); -> (train results, eval results)."""
+    """One ARS iteration of search c (the algorithm above); -> (train results, eval results, env steps)."""
     theta, norm = search.theta, search.norm
     # the directions come from (seed, search, iteration): a resumed run needs no RNG state
     deltas = np.random.default_rng([cfg.seed, c, search.iteration]).standard_normal((cfg.n_directions, theta.size))
@@ -190,8 +190,9 @@ def iterate(cfg, pool, search, c):
     for r in train_res:  # merged in job order: the same whatever the worker count
         norm.update(r["steps"], r["obs_sum"], r["obs_sq"])
     search.theta, search.iteration = theta, search.iteration + 1
-    search.steps += sum(r["steps"] for r in train_res)
-    return train_res, eval_res
+    steps = sum(r["steps"] for r in train_res)
+    search.steps += steps
+    return train_res, eval_res, steps
 
 
 PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return", "max_return", "eval_return",
@@ -201,10 +202,7 @@ PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return
 def train(cfg):
     check(cfg)
     cfg = go1_env.with_springs(cfg)
-    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage1_seed{cfg.seed}")
-    if not cfg.run_dir:
-        common.check_output(cfg.out)
-        os.makedirs(cfg.out, exist_ok=True)  # runs/ on a fresh clone
+    run_dir = common.run_folder(cfg, 1)
     config = common.run_config(cfg, run_dir=run_dir, stage=1,
                                spring_params=go1_env.robot_config(cfg.robot, go1_env.spring_params(vars(cfg))))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
@@ -238,8 +236,7 @@ def train(cfg):
             c = next((c for c, s in enumerate(searches) if s.steps < restart_budget),
                      max(range(len(searches)), key=lambda c: (searches[c].best_score, -c)))
             search = searches[c]
-            train_res, eval_res = iterate(cfg, pool, search, c)
-            steps = sum(r["steps"] for r in train_res)
+            train_res, eval_res, steps = iterate(cfg, pool, search, c)
             env_steps += steps
             returns = np.array([r["return"] for r in train_res])
             row = {"search": c, "iteration": search.iteration, "env_steps": env_steps,

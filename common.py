@@ -2,12 +2,12 @@
 run folders, files that survive a kill or a full disk, and the worker pool. numpy only.
 """
 import argparse
+import collections
 import contextlib
 import csv
 import errno
 import io
 import json
-import collections
 import multiprocessing as mp
 import os
 import signal
@@ -195,6 +195,17 @@ def check_output(path):
         raise ValueError(f"cannot write {path}: {'it is a folder' if os.path.isdir(path) else 'the folder is read-only'}")
 
 
+def run_folder(cfg, stage):
+    """--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>; out (runs/ on a fresh clone) is made
+    when it is missing and its parent folder exists."""
+    if cfg.run_dir:
+        return cfg.run_dir
+    if not os.path.isdir(cfg.out):
+        check_output(cfg.out)
+        os.makedirs(cfg.out)
+    return os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
+
+
 RUN_FILES = ("config.json", "progress.csv", "checkpoint.npz", "checkpoint.pt", "policy.npz", "policy.pt")
 
 
@@ -270,6 +281,9 @@ class WorkerPool:
                     flying.append(self.pool.submit(_job, job))
                 if not flying:
                     return results
+                error = flying[0].exception()  # waits for the oldest job
+                if error is not None and not isinstance(error, BrokenProcessPool):  # raised in the worker
+                    raise RuntimeError(f"a worker failed: {type(error).__name__}: {error}")
                 results.append(flying.popleft().result())
                 if enough is not None and enough(results):
                     for f in flying:  # handed out past what was enough: dropped
@@ -277,8 +291,6 @@ class WorkerPool:
                     return results
         except BrokenProcessPool:
             raise RuntimeError("a worker died; the run stops") from None
-        except Exception as e:
-            raise RuntimeError(f"a worker failed: {type(e).__name__}: {e}") from None
 
     def close(self):
         self.pool.shutdown(cancel_futures=True)

@@ -381,9 +381,9 @@ def learn(cfg, model, opt, parts, gamma, update):
     return pg_losses, v_losses
 
 
-PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", "r_h", "r_c", "r_d", "r_s",
-                   "r_theta", "r_bonus", "imitation_error", "max_height", "distance", "landing_force",
-                   "success", "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
+REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
+PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
+                   "max_height", "distance", "landing_force", "success", "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
 
 
 def train(cfg):
@@ -393,10 +393,7 @@ def train(cfg):
     for note in notes:
         print(f"note: {note}", flush=True)
     cfg = go1_env.with_springs(cfg, springs)
-    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage2_seed{cfg.seed}")
-    if not cfg.run_dir:
-        common.check_output(cfg.out)
-        os.makedirs(cfg.out, exist_ok=True)  # runs/ on a fresh clone
+    run_dir = common.run_folder(cfg, 2)
     config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(cfg.robot, springs))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
     torch.manual_seed(cfg.seed)
@@ -476,7 +473,7 @@ def train(cfg):
                    "v_loss": float(np.mean(v_losses)), "learn_frac": t_learn / (t_learn + t_collect),
                    "mean_return": float(np.mean([e["return"] for e in eps]))}
             row |= {k: float(np.mean([e[k] for e in eps])) for k in EPISODE_METRICS}
-            row |= {k: float(np.mean([e["terms"].get(k, 0.0) for e in eps])) for k in PROGRESS_FIELDS[5:11]}
+            row |= {k: float(np.mean([e["terms"].get(k, 0.0) for e in eps])) for k in REWARD_TERMS}
             selected = ""
             st["finetune_updates"] += phase == "finetune"
             if cfg.select_every and phase == "finetune" and (st["finetune_updates"] % cfg.select_every == 0

@@ -1061,6 +1061,14 @@ def test_unwritable_output_folders(tmp_path):
         assert out.returncode == 2 and f"{missing} does not exist" in out.stderr, (cmd, out.stderr)
         assert len(out.stderr.strip().splitlines()) == 1 and "episodes" not in out.stdout
         assert not missing.exists()
+    out = run_script("ars.py", "--out", str(missing / "runs"))
+    assert out.returncode == 2 and f"{missing} does not exist" in out.stderr and not missing.exists()
+    # the default run folder: <out>/<task>_<robot>_stage1_seed<seed>, out made once and then reused
+    tiny = ["--n-directions", "2", "--n-top", "1", "--max-env-steps", "1", "--select-episodes", "1", "--workers", "1"]
+    for seed in ("1", "2"):
+        out = run_script("ars.py", "--out", str(tmp_path / "runs"), "--seed", seed, *tiny)
+        assert out.returncode == 0, out.stderr
+        assert (tmp_path / "runs" / f"jump_in_place_springs_stage1_seed{seed}" / "policy.npz").is_file()
 
 
 def test_truncated_policy_files(tmp_path):
