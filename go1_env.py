@@ -598,15 +598,16 @@ class Go1Env:
         if len(self.apex_heights) > self._jumps_rewarded:  # a jump landed during this step
             self._jumps_rewarded = len(self.apex_heights)
             landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
-        forward, d_bar = self.x - self.x0, self.m_max_forward
+        forward, d_bar, drift = self.x - self.x0, self.m_max_forward, abs(self.x - self.x0)
         c = self.reward_c
-        if c.get("d_until_landing") and self.first_landing_forward:
-            forward, d_bar = self.first_landing_forward  # travel stops paying once the jump lands
+        if c.get("d_until_landing"):  # the jump's travel, held from its touchdown on (see rewards.py)
+            forward, d_bar = self.first_landing_forward or (forward, d_bar)
+            drift = abs(forward) if self.first_landing_forward else None  # r_d of a jump in place: from touchdown
         h = self.z
         if self.h_until_landing and self.first_landing_forward:
             h = 0.0  # below any h_min: r_h pays nothing once the first jump has landed
         return rewards.stage2_reward(
-            self.task_name, h, self._step_force, abs(self.x - self.x0), forward, delta,
+            self.task_name, h, self._step_force, drift, forward, delta,
             self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, d_bar,
             energy=self._step_energy, landed_jumps=landed, back_pitch=-(self.pitch_unwrapped - self.pitch0),
             max_back_pitch=self.m_max_back_pitch, c=c)

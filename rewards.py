@@ -66,7 +66,7 @@ STAGE2 = {
     "jump_in_place": dict(
         a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on absolute trunk height [m]
         a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
-        a_d=6.5e-4, b_d=40.0,  # r_d = g_d(d), d = horizontal drift [m]
+        a_d=6.5e-4, b_d=40.0,  # r_d = g_d(d), d = horizontal drift [m] (changed below)
         a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
         a_theta=4.2e-3, b_theta=26.0,  # r_theta = g_theta(theta) [rad]
         m=0.25,  # end penalty -m h_bar on early termination
@@ -90,6 +90,13 @@ STAGE2 = {
 # makes the stage-1 jump worth 1.3 more than standing (rigid 0.55). Table IV's values: a_h=0.01,
 # h_min=0.29.
 STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
+
+# Jump in place, changed here from Table IV (measured, see NOTES.md), for both robots: d is the
+# trunk's travel x - x0 at the first touchdown (the jump's distance), held from then on, and r_d pays
+# a_d = 0.005 exp(-5 d) at every step after that touchdown (nothing before). Table IV's r_d (a_d 6.5e-4,
+# b_d 40, at every step) paid 0.02-0.04 per episode and is flat past 0.1 m: the springs' seed-2
+# jump landed +0.25 m ahead. With this r_d: 1.278 m, +0.02 m (the same seed and budget).
+STAGE2["jump_in_place"].update(d_until_landing=True, a_d=0.005, b_d=5.0)
 
 # Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every
 # step, PPO fine-tuning learns to hop forward three to ten times, each hop short (first jump 0.33-
@@ -245,8 +252,8 @@ def r_c(f, c):
 
 
 def r_d_jip(d, c):
-    """Eq. (11), jump in place: g_d(d), stay where you started."""
-    return kernel(d, c["a_d"], c["b_d"])
+    """Eq. (11), jump in place: g_d(d), stay where you started; 0 while d is None (not landed yet)."""
+    return 0.0 if d is None else kernel(d, c["a_d"], c["b_d"])
 
 
 def r_d_jf(d, c):
@@ -299,7 +306,7 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
     (default STAGE2[task]).
 
     h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal
-    distance from the start; forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
+    distance from the start (None: not paid yet); forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
     done: this is the last step; early: it ended by early termination; h_bar, d_bar: the episode's
     largest height [m] and forward travel [m] so far. Pronk: energy [J] of the step and, on the
     step a jump lands, landed_jumps = [(apex rise, distance), ...] of the episode so far.

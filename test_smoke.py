@@ -339,7 +339,8 @@ def test_stage2_terms_by_hand():
     assert rewards.r_h(0.33, c) == 0.0 and rewards.r_h(0.40, c) == 0.0  # standing earns no height
     assert rewards.r_c(900.0, c) == pytest.approx(-1.5e-4 * 900)
     assert rewards.r_c(700.0, c) == 0.0
-    assert rewards.r_d_jip(0.05, c) == pytest.approx(6.5e-4 * math.exp(-40 * 0.05))
+    assert rewards.r_d_jip(0.05, c) == pytest.approx(0.005 * math.exp(-5 * 0.05))  # a_d, b_d changed
+    assert rewards.r_d_jip(None, c) == 0.0  # before the touchdown
     dtau = np.array([3.0, 4.0, 0, 0, 0, 0])
     assert rewards.r_s(dtau, c) == pytest.approx(3e-3 * math.exp(-0.1 * 5.0))
     assert rewards.r_theta(-0.1, c) == pytest.approx(4.2e-3 * math.exp(-2.6))
@@ -1242,6 +1243,31 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
         assert max(paid_after) > min(paid_after)
     else:  # held after the touchdown while the trunk still moved
         assert max(paid_after) == min(paid_after) > 0.0
+
+
+def test_jump_in_place_drift_paid_from_the_touchdown():
+    # Jump in place's r_d (rewards.py's change to Table IV): nothing before the first touchdown, then
+    # g_d of the travel at that touchdown, held while the trunk moves on
+    import evaluate
+    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_in_place_springs/seed1/stage1.npz"))
+    env = Go1Env("jump_in_place", obs_noise=False, reward_stage=2, flight_flag=True)
+    c, paid, moved = rewards.STAGE2["jump_in_place"], [], []
+
+    def check(info):
+        if "terms" not in info:
+            return
+        if env.first_landing_forward is None:
+            assert info["terms"]["r_d"] == 0.0
+        else:
+            held = env.first_landing_forward[0]
+            assert info["terms"]["r_d"] == pytest.approx(c["a_d"] * math.exp(-c["b_d"] * abs(held)))
+            paid.append(info["terms"]["r_d"])
+            moved.append(env.x - env.x0)
+
+    info = go1_env.run_episode(env, make(env), seed=0, on_step=check)[1]
+    env.close()
+    assert info["metrics"]["jumps"] >= 1 and len(paid) > 10 and max(paid) > 0.0
+    assert max(moved) - min(moved) > 1e-3  # the trunk moved after the touchdown; r_d did not change
 
 
 def test_env_pays_the_changed_stage1_reward(monkeypatch):
