@@ -68,12 +68,12 @@ def check(cfg):
                          f"{cfg.restart_frac} = {cfg.restarts * cfg.restart_frac:g}, at most 1")
     if cfg.n_top > cfg.n_directions:
         raise ValueError(f"n_top ({cfg.n_top}) cannot exceed n_directions ({cfg.n_directions})")
-    go1_env.check_robot(cfg)
+    go1_env.robot_springs(cfg.robot, vars(cfg))
 
 
 def policy_params(theta, obs_mean, obs_std):
     """theta = (W, b) as one flat vector -> the parameters of a stage-1 policy."""
-    return {"kind": "linear", "W": theta[:ACT_DIM * OBS_DIM].reshape(ACT_DIM, OBS_DIM), "b": theta[ACT_DIM * OBS_DIM:],
+    return {"W": theta[:ACT_DIM * OBS_DIM].reshape(ACT_DIM, OBS_DIM), "b": theta[ACT_DIM * OBS_DIM:],
             "obs_mean": obs_mean, "obs_std": obs_std}
 
 
@@ -139,7 +139,7 @@ def rollout(env, job):
 def make_env(cfg, index):
     """The training world; every episode is reset with its own seed, so `index` seeds nothing."""
     return Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, randomize=cfg.randomize,
-                  spring_params=go1_env.spring_params(vars(cfg)))
+                  spring_params=go1_env.robot_springs(cfg.robot, vars(cfg)))
 
 
 def select_seeds(seed, n):
@@ -201,10 +201,10 @@ PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return
 
 def train(cfg):
     check(cfg)
-    cfg = go1_env.with_springs(cfg)
+    springs = go1_env.robot_springs(cfg.robot, vars(cfg))
+    cfg = go1_env.with_springs(cfg, springs)
     run_dir = common.run_folder(cfg, 1)
-    config = common.run_config(cfg, run_dir=run_dir, stage=1,
-                               spring_params=go1_env.robot_config(cfg.robot, go1_env.spring_params(vars(cfg))))
+    config = common.run_config(cfg, run_dir=run_dir, stage=1, spring_params=go1_env.robot_config(springs))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
     path = functools.partial(os.path.join, run_dir)
     # the recipe's restarts: short searches from their own seeds, then the best-scored one continued
@@ -258,7 +258,7 @@ def train(cfg):
                 search.best_score = max(search.best_score, row["select_return"])
                 if row["select_return"] > best_score:
                     best_score, best_at = row["select_return"], (c, search.iteration)
-                    go1_env.save_stage1(path("policy.npz"), params, cfg.task, cfg.robot, config | {
+                    go1_env.save_policy(path("policy.npz"), params, 1, cfg.task, cfg.robot, config | {
                         "selected_search": c, "selected_iteration": search.iteration, "selected_score": best_score})
             common.append_row(path("progress.csv"), PROGRESS_FIELDS, row)
             arrays = {k: v for i, s_ in enumerate(searches) for k, v in s_.state(i).items()}

@@ -21,14 +21,13 @@ import numpy as np
 # --- settings: defaults, then the task's recipe, then the command line ----------------------------
 RUN = dict(task="jump_in_place", robot="springs", seed=1, obs_noise=True, randomize=False, k_hip=None, k_thigh=None,
            k_calf=None, spring_damping=None, workers=0, out="runs", run_dir="", resume=False, overwrite=False)
-HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run
-NOT_SETTINGS = HOW_STARTED + ("run_dir",)  # may change on --resume
-HELP = dict(run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>_seed<seed>)", robot="springs | rigid", seed="seeds every episode, direction and weight of the run",
-            obs_noise="white observation noise (Sec. III-A)", randomize="domain randomisation (Table II)",
-            k_hip="[N m/rad] spring stiffness (springs robot; default: springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]",
-            spring_damping="[N m s/rad] c of every active spring", workers="rollout processes (0: one per core)",
-            out="parent of the default run folder", resume="continue the run folder's run (the same settings)",
-            overwrite="replace the run folder's files")
+HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run; run_dir may change on --resume
+HELP = dict(run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>_seed<seed>)", robot="springs | rigid",
+            seed="seeds every episode, direction and weight of the run", obs_noise="white observation noise (Sec. III-A)",
+            randomize="domain randomisation (Table II)", k_hip="[N m/rad] spring stiffness (springs robot; default: "
+            "springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]", spring_damping="[N m s/rad] c of every active "
+            "spring", workers="rollout processes (0: one per core)", out="parent of the default run folder",
+            resume="continue the run folder's run (the same settings)", overwrite="replace the run folder's files")
 
 
 def settings(defaults, recipes, **given):
@@ -50,48 +49,46 @@ class OneLineParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message} (--help lists the flags)\n")
 
 
-def recipe_help(defaults, recipes, flags):
-    """--help's list of the settings --set changes, with each task's value where they differ."""
-    lines = []
-    for key in (k for k in defaults | recipes[next(iter(recipes))] if k not in flags):
-        values = {task: (defaults | r)[key] for task, r in recipes.items()}
-        shown = ({str(v) for v in values.values()} if len(set(map(str, values.values()))) == 1
-                 else [f"{t} {v}" for t, v in values.items()])
-        lines.append(f"{key}={', '.join(shown)}")
-    return "settings for --set (the recipe's values): " + "; ".join(lines)
+def set_value(key, text, kind):
+    """--set's KEY=VALUE text as the setting's type, or a one-line error."""
+    if kind is bool:
+        if text.lower() not in ("true", "false", "1", "0"):
+            raise ValueError(f"--set {key} takes true or false, not {text!r}")
+        return text.lower() in ("true", "1")
+    try:
+        value = kind(float(text) if kind is int else text)
+    except ValueError:
+        value = None
+    if value is None or (kind is int and value != float(text)):
+        raise ValueError(f"--set {key} takes {'a whole number' if kind is int else 'a number'}, not {text!r}")
+    return value
 
 
 def parse_args(argv, description, defaults, recipes, flags, help_=None):
     """The names in `flags` are flags; --set KEY=VALUE,... changes any other setting (the recipe's)."""
-    parser = OneLineParser(description=description, epilog=recipe_help(defaults, recipes, flags))
+    keys = [k for k in defaults | recipes[next(iter(recipes))] if k not in flags]
+    values = {k: {t: str((defaults | r)[k]) for t, r in recipes.items()} for k in keys}
+    epilog = "settings for --set (the recipe's values): " + "; ".join(
+        f"{k}={', '.join(set(v.values()) if len(set(v.values())) == 1 else (f'{t} {x}' for t, x in v.items()))}"
+        for k, v in values.items())
+    parser = OneLineParser(description=description, epilog=epilog)
     for name in flags:
-        value, flag, text = defaults[name], "--" + name.replace("_", "-"), (HELP | (help_ or {})).get(name, "")
+        value, text = defaults[name], (HELP | (help_ or {})).get(name, "")
         text += f" (default: {value})" if value not in (None, "") else ""
-        if isinstance(value, bool):
-            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=value, help=text)
-        else:
-            parser.add_argument(flag, type=float if value is None else type(value), default=value, help=text)
+        kind = dict(action=argparse.BooleanOptionalAction) if isinstance(value, bool) else dict(
+            type=float if value is None else type(value))
+        parser.add_argument("--" + name.replace("_", "-"), default=value, help=text, **kind)
     parser.add_argument("--set", default="", metavar="KEY=VALUE,...",
                         help="change settings of the task's recipe for this run (config.json records them)")
     args = vars(parser.parse_args(argv))
     base = vars(settings(defaults, recipes, task=args["task"]))
     for item in filter(None, args.pop("set").split(",")):
-        key, _, text = item.partition("=")
-        key = key.strip()
+        key, _, text = (s.strip() for s in item.partition("="))
         if key in flags:
             raise ValueError(f"--set {key}: {key} is a flag of its own, --{key.replace('_', '-')}")
         if key not in base or not text:
-            raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({', '.join(sorted(set(base) - set(flags)))})"
-                             f", not {item!r}")
-        kind = type(base[key])
-        if kind is bool and text.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"--set {key} takes true or false, not {text!r}")
-        try:
-            args[key] = text.lower() in ("true", "1") if kind is bool else kind(float(text) if kind is int else text)
-        except ValueError:
-            raise ValueError(f"--set {key} takes {'a whole number' if kind is int else 'a number'}, not {text!r}") from None
-        if kind is int and args[key] != float(text):
-            raise ValueError(f"--set {key} takes a whole number, not {text!r}")
+            raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({', '.join(sorted(keys))}), not {item!r}")
+        args[key] = set_value(key, text, type(base[key]))
     return settings(defaults, recipes, **args)
 
 
@@ -138,26 +135,25 @@ def train_seed(seed, role, *index):
 
 
 # --- files that survive a kill and a full disk ----------------------------------------------------
-def write_file(path, write, kept="the last checkpoint is intact"):
-    """write(f) into path + '.tmp', then rename: a kill leaves the old file or the new one. A
-    failure (a full disk) removes the temporary file and becomes one line that names the file."""
-    tmp = path + ".tmp"
-    try:
-        with open(tmp, "wb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException as e:  # a full disk, or a Ctrl-C half way: no temporary file stays behind
-        with contextlib.suppress(OSError):
-            os.remove(tmp)
-        if isinstance(e, OSError):
-            raise write_error(e, path, kept) from None
-        raise
-
-
 def write_error(e, path, kept="the last checkpoint is intact"):
     if e.errno == errno.ENOSPC:
         return RuntimeError(f"no space left on device while writing {path}" + (f"; {kept}" if kept else ""))
     return RuntimeError(f"cannot write {path}: {e.strerror}")
+
+
+def write_file(path, write, kept="the last checkpoint is intact"):
+    """write(f) into path + '.tmp', then rename: a kill leaves the old file or the new one. A
+    failure (a full disk) removes the temporary file and becomes one line that names the file."""
+    try:
+        with open(path + ".tmp", "wb") as f:
+            write(f)
+        os.replace(path + ".tmp", path)
+    except BaseException as e:  # a full disk, or a Ctrl-C half way: no temporary file stays behind
+        with contextlib.suppress(OSError):
+            os.remove(path + ".tmp")
+        if isinstance(e, OSError):
+            raise write_error(e, path, kept) from None
+        raise
 
 
 def write_json(path, obj, kept="the last checkpoint is intact"):
@@ -206,9 +202,6 @@ def run_folder(cfg, stage):
     return os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
 
 
-RUN_FILES = ("config.json", "progress.csv", "checkpoint.npz", "checkpoint.pt", "policy.npz", "policy.pt")
-
-
 def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
     """Make run_dir ready for a run of `config` (a dict). -> True if there is a checkpoint to resume.
 
@@ -220,19 +213,19 @@ def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
     if not os.path.isdir(run_dir):
         check_output(run_dir)
     saved_path = os.path.join(run_dir, "config.json")
-    started = os.path.isfile(saved_path)
-    if resume and started:
+    started = resume and os.path.isfile(saved_path)
+    if started:
         with open(saved_path) as f:
             saved = json.load(f)
         for key, value in config.items():
-            if key not in NOT_SETTINGS and saved.get(key) != value:
+            if key != "run_dir" and saved.get(key) != value:
                 raise ValueError(f"--resume: the run in {run_dir} has {key}={saved.get(key)!r}, not {value!r}")
     elif not resume and os.path.isdir(run_dir) and os.listdir(run_dir) and not overwrite:
         raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
     try:
         os.makedirs(run_dir, exist_ok=True)
-        if not (resume and started):
-            for name in RUN_FILES:
+        if not started:
+            for name in ("config.json", "progress.csv", checkpoint, "policy.npz"):
                 with contextlib.suppress(FileNotFoundError):
                     os.remove(os.path.join(run_dir, name))
             write_json(saved_path, config, kept="")

@@ -1,15 +1,15 @@
-"""Evaluate a policy file of either stage: episode metrics, a JSON report, optionally a GIF.
+"""Evaluate a policy file of either stage: episode metrics, a JSON report, a GIF, a live view, or
+groups of files compared over their training seeds.
 
-    python evaluate.py results/jump_in_place_springs/seed1/stage1.npz --episodes 20 --seed 1000 \
-        --json /tmp/eval_stage1.json
-    python evaluate.py results/jump_in_place_springs/seed1/stage2.pt --gif jump.gif
+    python evaluate.py results/jump_in_place_springs/seed1/stage2.npz --episodes 20 --seed 1000 --json e.json
+    python evaluate.py results/jump_in_place_springs/seed1/stage2.npz --gif jump.gif   # or --gui: live
+    python evaluate.py --compare A1,A2,A3 B1,B2,B3    # two settings, three training seeds each
 
-Episodes run with observation noise (as in training) and seeds seed, seed+1, ... which training
-never uses (training seeds its episodes from a hash of (seed, iteration, job)). The JSON holds
-{"task", "robot", "stage", "policy", "episodes": [metrics + "trajectory": rows (t, x, z, pitch)
-at 100 Hz], "summary": {metric: {"mean", "std"}}}. The metrics are defined once, in go1_env.py.
+Episodes run with observation noise (as in training) on seeds seed, seed+1, ..., which training
+never uses (its seeds are 64-bit hashes, common.train_seed). The JSON holds {"task", "robot",
+"stage", "policy", "episodes": [metrics + "trajectory": rows (t, x, z, pitch) at 100 Hz],
+"summary": {metric: {"mean", "std"}}}. The metrics are defined once, in go1_env.py.
 """
-import argparse
 import json
 import os
 import signal
@@ -20,43 +20,78 @@ import numpy as np
 
 import common
 import go1_env
-from go1_env import Go1Env, PolicyFileError, Stage1Controller
+from go1_env import Go1Env
 
-SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps", "success")
-
-
-def load_policy(path):
-    """-> (kind of stage, meta, act function factory). Stage 1 files are .npz, stage 2 .pt."""
-    go1_env.check_policy_path(path, ".pt" if path.endswith(".pt") else ".npz")
-    if path.endswith(".pt"):
-        import ppo  # torch only when a stage-2 file is asked for
-        return ppo.load_stage2_runner(path)
-    params, meta = go1_env.load_stage1(path)
-    return 1, meta, lambda env: Stage1Controller(params, env.home_action, meta["task"])
+SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps", "success", "return")
 
 
 def policy_env(path, springs=None, **kw):
-    """The policy file's controller and its world: the robot it was trained on (every spring
-    constant the file records), with the spring flags in `springs` on top; notes on stderr."""
-    stage, meta, make = load_policy(path)
-    params, notes = go1_env.trained_springs(path, meta, springs)
-    for note in notes:
+    """A policy file's world and controller: the robot it was trained on (every spring constant the
+    file records), with the spring flags of `springs` on top. -> (meta, env, controller)."""
+    arrays, meta = go1_env.load_policy(path)
+    params, note = go1_env.trained_springs(path, meta, springs or {})
+    if note:
         print(f"note: {note}", file=sys.stderr)
-    env = Go1Env(meta["task"], springs=meta["robot"] == "springs", spring_params=params, flight_flag=(stage == 2),
-                 reward_stage=stage, **kw,
-                 h_until_landing=stage == 2 and bool((meta.get("config") or {}).get("h_until_landing")))
-    return stage, meta, env, make(env)
+    stage = meta["stage"]
+    env = Go1Env(meta["task"], springs=params is not None, spring_params=params, flight_flag=stage == 2,
+                 reward_stage=stage, h_until_landing=stage == 2 and bool(meta["config"].get("h_until_landing")), **kw)
+    return meta, env, go1_env.policy_controller(arrays, meta, env)
 
 
-def run_policy_episode(env, controller, seed):
-    total, info, traj = go1_env.run_episode(env, controller, seed=seed, record=True)
-    m = dict(info["metrics"])
-    m["return"] = total
-    m["reason"] = info["reason"]
-    m["trajectory"] = [[round(v, 5) for v in row] for row in traj]
-    if info.get("randomization"):
-        m["randomization"] = info["randomization"]
-    return m
+def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, springs=None):
+    """`episodes` episodes on seeds seed, seed+1, ... -> the JSON report."""
+    meta, env, controller = policy_env(path, springs, obs_noise=obs_noise, randomize=randomize)
+    eps = []
+    for i in range(episodes):
+        total, info, traj = go1_env.run_episode(env, controller, seed=seed + i, record=True)
+        eps.append(info["metrics"] | {"return": total, "reason": info["reason"],
+                                      "trajectory": [[round(v, 5) for v in row] for row in traj]})
+        if info.get("randomization"):
+            eps[-1]["randomization"] = info["randomization"]
+    env.close()
+    summary = {k: {"mean": float(np.mean([float(e[k]) for e in eps])), "std": float(np.std([float(e[k]) for e in eps]))}
+               for k in SUMMARY_METRICS}
+    return {"task": meta["task"], "robot": meta["robot"], "stage": meta["stage"], "policy": path, "seed": seed,
+            "randomize": randomize, "spring_params": go1_env.robot_config(env.spring_params if env.springs_on else None),
+            "episodes": eps, "summary": summary}
+
+
+def print_table(report):
+    s = report["summary"]
+    print(f"{report['task']} / {report['robot']} / stage {report['stage']}: {len(report['episodes'])} episodes\n"
+          f"max_height: the highest trunk height [m] (standing: {go1_env.STANDING_Z[report['robot']]:.2f} m); "
+          f"distance: the first flight's travel from take-off to touchdown [m] (pronk: the episode's); "
+          f"landing_force [N]; rotation: the pitch turned [rad]; return: the reward of the file's stage; "
+          f"std: the spread over the episodes")
+    print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
+    for key in SUMMARY_METRICS:
+        print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
+
+
+COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force", " [N]", 0), ("success", "", 2))
+
+
+def compare(groups, episodes=20, seed=1000, **kw):
+    """Each group: policy files of one setting trained on different seeds. -> printed lines: every
+    group's median [min, max] over its files of the episode means, then each later group's paired
+    difference from the first, file by file in the order given (pair them by training seed)."""
+    if len(groups) < 2 or any(not g for g in groups):
+        raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
+    if any(len(g) != len(groups[0]) for g in groups):
+        raise ValueError(f"the groups have {', '.join(str(len(g)) for g in groups)} files: a paired difference "
+                         "needs one file per training seed in each")
+    means = [[evaluate(path, episodes, seed, **kw)["summary"] for path in group] for group in groups]
+    lines = [f"{'':16s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit, _ in COMPARED)]
+
+    def row(label, values):  # values: per metric, one number per file
+        cells = [f"{np.median(v):+.{d}f}" + (f" [{min(v):+.{d}f}, {max(v):+.{d}f}]" if len(v) > 1 else "")
+                 for v, (_, _, d) in zip(values, COMPARED)]
+        lines.append(f"{label:16s}" + "".join(f"{c:>26s}" for c in cells))
+    for i, group in enumerate(means):
+        row(f"group {i + 1} ({len(group)})", [[m[k]["mean"] for m in group] for k, _, _ in COMPARED])
+    for i, group in enumerate(means[1:], 2):
+        row(f"group {i} - 1", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)] for k, _, _ in COMPARED])
+    return lines
 
 
 def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip="", springs=None):
@@ -64,22 +99,17 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip="", 
     optionally also a strip of six snapshots side by side (paper Figs. 1-2)."""
     from PIL import Image
 
-    stage, meta, env, controller = policy_env(policy_path, springs)
-    p = env.p
+    _, env, controller = policy_env(policy_path, springs)
+    p, (width, height), frames = env.p, size, []
     every = max(1, int(round(1.0 / (fps * go1_env.POLICY_DT))))
-    frames = []
-    width, height = size
     proj = p.computeProjectionMatrixFOV(fov=50, aspect=width / height, nearVal=0.05, farVal=10.0)
 
     def snap(info):
-        if env.t % every:
-            return
-        x, _, z = info["pos"]
-        view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[x, 0, 0.45], distance=1.7, yaw=0,
-                                                   pitch=-8, roll=0, upAxisIndex=2)
-        img = p.getCameraImage(width, height, view, proj, renderer=go1_env.pybullet.ER_TINY_RENDERER)[2]
-        frames.append(Image.fromarray(np.reshape(np.asarray(img, dtype=np.uint8), (height, width, 4))[:, :, :3]))
-
+        if env.t % every == 0:
+            view = p.computeViewMatrixFromYawPitchRoll(cameraTargetPosition=[info["pos"][0], 0, 0.45], distance=1.7,
+                                                       yaw=0, pitch=-8, roll=0, upAxisIndex=2)
+            img = p.getCameraImage(width, height, view, proj, renderer=go1_env.pybullet.ER_TINY_RENDERER)[2]
+            frames.append(Image.fromarray(np.reshape(np.asarray(img, dtype=np.uint8), (height, width, 4))[:, :, :3]))
     go1_env.run_episode(env, controller, seed=seed, on_step=snap)
     env.close()
     common.write_file(path, lambda f: frames[0].save(f, format="GIF", save_all=True, append_images=frames[1:],
@@ -99,23 +129,20 @@ def watch(policy_path, seed=1000, springs=None):
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise RuntimeError("--gui needs a display (DISPLAY is not set); on a machine without one, "
                            "render a GIF with --gif instead")
-    stage, meta, env, controller = policy_env(policy_path, springs, render=True)
-    p = env.p
+    _, env, controller = policy_env(policy_path, springs, render=True)
+    p, start = env.p, [0.0]
     p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
-    start = [time.time()]
 
     def follow(info):
         if not p.isConnected():
             raise KeyboardInterrupt
-        x, _, z = info["pos"]
         p.resetDebugVisualizerCamera(cameraDistance=1.8, cameraYaw=20, cameraPitch=-12,
-                                     cameraTargetPosition=[x, 0, max(z, 0.3)])
+                                     cameraTargetPosition=[info["pos"][0], 0, max(info["pos"][2], 0.3)])
         time.sleep(max(0.0, start[0] + env.t * go1_env.POLICY_DT - time.time()))  # real time
     try:
         while True:
             start[0] = time.time()
-            _, info, _ = go1_env.run_episode(env, controller, seed=seed, on_step=follow)
-            m = info["metrics"]
+            m = go1_env.run_episode(env, controller, seed=seed, on_step=follow)[1]["metrics"]
             print(f"episode seed {seed}: height {m['max_height']:.3f} m, distance {m['distance']:+.3f} m, "
                   f"success {bool(m['success'])}", flush=True)
             seed += 1
@@ -125,72 +152,36 @@ def watch(policy_path, seed=1000, springs=None):
         env.close()
 
 
-def summarise(episodes):
-    out = {}
-    for key in SUMMARY_METRICS + ("return",):
-        vals = np.array([float(e[key]) for e in episodes])
-        out[key] = {"mean": float(vals.mean()), "std": float(vals.std())}
-    return out
-
-
-def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, springs=None):
-    stage, meta, env, controller = policy_env(path, springs, obs_noise=obs_noise, randomize=randomize)
-    eps = [run_policy_episode(env, controller, seed + i) for i in range(episodes)]
-    env.close()
-    return {"task": meta["task"], "robot": meta["robot"], "stage": stage, "policy": path, "seed": seed,
-            "randomize": randomize, "spring_params": go1_env.robot_config(meta["robot"], env.spring_params),
-            "episodes": eps, "summary": summarise(eps)}
-
-
-COMPARED = ("max_height", "distance", "landing_force", "success")
-
-
-def compare(groups, episodes=20, seed=1000, **kw):
-    """Each group: policy files of one setting trained on different seeds. -> printed lines: every
-    group's median [min, max] over its files of the episode means, then each later group's paired
-    difference from the first, file by file in the order given (pair them by training seed)."""
-    if len(groups) < 2 or any(not g for g in groups):
-        raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
-    if any(len(g) != len(groups[0]) for g in groups):
-        raise ValueError(f"the groups have {', '.join(str(len(g)) for g in groups)} files: a paired difference "
-                         "needs one file per training seed in each")
-    means = [[evaluate(path, episodes, seed, **kw)["summary"] for path in group] for group in groups]
-    lines = [f"{'':16s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit in
-                                   zip(COMPARED, (" [m]", " [m]", " [N]", "")))]
-
-    def row(label, values):  # values: per metric, one number per file
-        cells = []
-        for v, digits in zip(values, (3, 3, 0, 2)):
-            med, lo, hi = (f"{x:+.{digits}f}" for x in (np.median(v), min(v), max(v)))
-            cells.append(f"{med} [{lo}, {hi}]" if len(v) > 1 else med)
-        lines.append(f"{label:16s}" + "".join(f"{c:>26s}" for c in cells))
-    for i, group in enumerate(means):
-        row(f"group {i + 1} ({len(group)})", [[m[k]["mean"] for m in group] for k in COMPARED])
-    for i, group in enumerate(means[1:], 2):
-        row(f"group {i} - 1", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)] for k in COMPARED])
-    return lines
-
-
-def print_table(report):
-    s = report["summary"]
-    print(f"{report['task']} / {report['robot']} / stage {report['stage']}: "
-          f"{len(report['episodes'])} episodes with observation noise")
-    print(f"max_height: the highest trunk height [m] (standing: {go1_env.STANDING_Z[report['robot']]:.2f} m); "
-          f"distance: the first flight's travel from take-off to touchdown [m] (pronk: the episode's); "
-          f"landing_force [N]; rotation: the pitch turned [rad]; return: the reward of the file's stage; "
-          f"std: the spread over the episodes")
-    print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
-    for key in SUMMARY_METRICS + ("return",):
-        print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
-
-
-def write_json(path, obj):
-    common.write_file(path, lambda f: f.write(json.dumps(obj).encode()), kept="")
+def run(args):
+    springs = {flag: getattr(args, flag) for flag in go1_env.SPRING_FLAGS}
+    kw = dict(obs_noise=not args.no_noise, randomize=args.randomize, springs=springs)
+    if args.episodes <= 0:
+        raise ValueError(f"--episodes must be positive, got {args.episodes}")
+    if args.compare:
+        lines = compare([[p for p in g.split(",") if p] for g in args.compare], args.episodes, args.seed, **kw)
+        print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
+        return print("\n".join(lines))
+    if not args.policy:
+        raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
+    if args.strip and not args.gif:
+        raise ValueError("--strip comes with --gif (the strip is made from the GIF's frames)")
+    for path in filter(None, (args.json, args.gif, args.strip)):
+        common.check_output(path)  # before the episodes run
+    if args.gui:
+        return watch(args.policy, seed=args.seed, springs=springs)
+    if args.gif:
+        n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=springs)
+        return print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
+    report = evaluate(args.policy, args.episodes, args.seed, **kw)
+    print_table(report)
+    if args.json:
+        common.write_file(args.json, lambda f: f.write(json.dumps(report).encode()), kept="")
+        print(f"wrote {args.json}")
 
 
 def main(argv=None):
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `evaluate.py ... | head` ends quietly
-    parser = argparse.ArgumentParser(description="Evaluate a stage-1 (.npz) or stage-2 (.pt) policy file.")
+    parser = common.OneLineParser(description="Evaluate a policy file of stage 1 or 2 (stage1.npz, stage2.npz).")
     parser.add_argument("policy", nargs="?", help="policy file")
     parser.add_argument("--compare", nargs="+", metavar="A,B,...", default=None,
                         help="groups of policy files (comma-separated, one per training seed): medians over "
@@ -208,36 +199,9 @@ def main(argv=None):
         parser.add_argument("--" + flag.replace("_", "-"), type=float, default=None,
                             help="evaluate on a robot with this spring constant instead of the file's")
     args = parser.parse_args(argv)
-    springs = {flag: getattr(args, flag) for flag in go1_env.SPRING_FLAGS}
     try:
-        if args.episodes <= 0:
-            raise ValueError(f"--episodes must be positive, got {args.episodes}")
-        if args.compare:
-            groups = [[p for p in g.split(",") if p] for g in args.compare]
-            lines = compare(groups, args.episodes, args.seed, obs_noise=not args.no_noise, randomize=args.randomize,
-                            springs=springs)
-            print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
-            print("\n".join(lines))
-            return
-        if not args.policy:
-            raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
-        if args.strip and not args.gif:
-            raise ValueError("--strip comes with --gif (the strip is made from the GIF's frames)")
-        for path in filter(None, (args.json, args.gif, args.strip)):
-            common.check_output(path)  # before the episodes run
-        if args.gui:
-            return watch(args.policy, seed=args.seed, springs=springs)
-        if args.gif:
-            n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=springs)
-            print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
-            return
-        report = evaluate(args.policy, args.episodes, args.seed, obs_noise=not args.no_noise,
-                          randomize=args.randomize, springs=springs)
-        print_table(report)
-        if args.json:
-            write_json(args.json, report)
-            print(f"wrote {args.json}")
-    except (ValueError, RuntimeError, PolicyFileError) as e:
+        run(args)
+    except (ValueError, RuntimeError) as e:
         print(f"evaluate.py: error: {str(e).splitlines()[0]}", file=sys.stderr)
         sys.exit(2)
 

@@ -16,11 +16,10 @@ h: trunk-origin height [m]; hdot: its vertical velocity [m/s]; theta: pitch [rad
 the trunk x-axis in the world x-z plane, unwrapped over the episode (positive = nose down, so a
 back-flip turns it towards -2 pi); q_bar, qdot_bar: left/right average per joint in the order
 (front hip, thigh, calf, rear hip, thigh, calf), the left hip's sign flipped; b: the flight flag.
-For the single jumps b latches to 1 at take-off (all feet off, hdot > FLIGHT_MIN_HDOT: the
-behaviour selector's flight guard) and stays 1 through flight and landing, i.e. b = "the
-selector has left its take-off phase". Read as "airborne now",
-the standing robot before the jump and after landing would look the same, and a network that
-imitates stage 1 learns to stand still (measured: it never took off). Pronk: b = airborne now.
+For the single jumps b latches to 1 at take-off (all feet off, hdot > FLIGHT_MIN_HDOT, the
+selector's flight guard) and stays 1 to the end. Read as "airborne now", standing before the jump
+and after it would look the same, and a network that imitates stage 1 learnt to stand still
+(measured: it never took off). Pronk: b = airborne now.
 
 Action (Sec. III-B), 6-D [front hip, thigh, calf, rear hip, thigh, calf] in [-1, 1], mapped
 linearly to joint targets; the left legs copy the right ones with the hip negated.
@@ -48,7 +47,7 @@ import math
 import os
 import sys
 import tempfile
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, replace
 from types import SimpleNamespace
 
 import numpy as np
@@ -156,37 +155,18 @@ def draw_randomization(rng, n_leg_links=16):
     return out
 
 
-@dataclass(frozen=True)
-class Task:
-    """Per-task settings of the world."""
-
-    time_limit: float  # [s] episode truncated here
-    tilt_termination: bool  # terminate when trunk z . world z < MIN_UPRIGHT
-    rear_thigh_high: float = THIGH_RANGE[1]  # [rad] upper bound of the rear thigh target
-
-
-TASKS = {
-    # 3 s as the authors used for single jumps at the time of the paper
-    "jump_in_place": Task(time_limit=3.0, tilt_termination=True),
-    "jump_forward": Task(time_limit=3.0, tilt_termination=True),
-    # not in the paper: 6 s, long enough for five or more jumps
-    "pronk": Task(time_limit=6.0, tilt_termination=True),
-    # no tilt termination; the rear thigh may swing to pi/2 to tuck (authors' setting)
-    "backflip": Task(time_limit=3.0, tilt_termination=False, rear_thigh_high=math.pi / 2),
-}
+# per task: (time limit [s], tilt termination, upper bound of the rear thigh target [rad]). 3 s as the
+# authors used for the single jumps; the pronk's 6 s (not in the paper) fits five or more jumps; the
+# back-flip has no tilt termination, and its rear thigh may swing to pi/2 to tuck (authors' setting)
+TASKS = {"jump_in_place": (3.0, True, THIGH_RANGE[1]), "jump_forward": (3.0, True, THIGH_RANGE[1]),
+         "pronk": (6.0, True, THIGH_RANGE[1]), "backflip": (3.0, False, math.pi / 2)}
+ROBOTS = ("springs", "rigid")
 
 
 def check_task(task):
     if task not in TASKS:
         raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
     return TASKS[task]
-
-
-ROBOTS = ("springs", "rigid")
-
-
-def robot_name(springs):
-    return "springs" if springs else "rigid"
 
 
 def pitch_from_quaternion(qx, qy, qz, qw):
@@ -235,11 +215,11 @@ class Go1Env:
                  reward_stage=1, render=False, spring_params=None, randomize=False,
                  h_until_landing=False):
         self.task_name = task
-        self.task = check_task(task)
+        time_limit, self.tilt_termination, rear_thigh_high = check_task(task)
         if reward_stage not in (1, 2):
             raise ValueError(f"reward_stage must be 1 (sparse, ARS) or 2 (dense, PPO), got {reward_stage!r}")
         self.springs_on = bool(springs)
-        self.robot = robot_name(self.springs_on)
+        self.robot = "springs" if self.springs_on else "rigid"
         self.obs_noise = bool(obs_noise)
         self.flight_flag = bool(flight_flag)
         self.reward_stage = reward_stage
@@ -248,7 +228,7 @@ class Go1Env:
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.act_dim = ACT_DIM
-        self.max_steps = int(round(self.task.time_limit / POLICY_DT))
+        self.max_steps = int(round(time_limit / POLICY_DT))
         self.randomize = bool(randomize)
         self.rng = np.random.default_rng(seed)
         self.rand_rng = np.random.default_rng([seed, 1])  # robot draws, apart from the noise stream
@@ -261,7 +241,7 @@ class Go1Env:
         lo = np.array([HIP_RANGE[0], THIGH_RANGE[0], CALF_RANGE[self.springs_on][0],
                        HIP_RANGE[0], THIGH_RANGE[0], CALF_RANGE[self.springs_on][0]])
         hi = np.array([HIP_RANGE[1], THIGH_RANGE[1], CALF_RANGE[self.springs_on][1],
-                       HIP_RANGE[1], self.task.rear_thigh_high, CALF_RANGE[self.springs_on][1]])
+                       HIP_RANGE[1], rear_thigh_high, CALF_RANGE[self.springs_on][1]])
         self.act_low, self.act_high = lo, hi  # (6,) joint targets for a = -1 and a = +1
         self.home_action = self.joints_to_action(HOME_Q)
 
@@ -541,7 +521,7 @@ class Go1Env:
             return True, "self-collision"
         if self.z < MIN_HEIGHT:
             return True, f"trunk below {MIN_HEIGHT} m"
-        if self.task.tilt_termination and self.upright() < MIN_UPRIGHT:
+        if self.tilt_termination and self.upright() < MIN_UPRIGHT:
             return True, f"trunk tilted (z . world z < {MIN_UPRIGHT})"
         if not all(math.isfinite(v) for v in (self.x, self.z, self.pitch)):
             return True, "non-finite state"
@@ -600,9 +580,10 @@ class Go1Env:
             landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
         forward, d_bar, drift = self.x - self.x0, self.m_max_forward, abs(self.x - self.x0)
         c = self.reward_c
-        if c.get("d_until_landing"):  # the jump's travel, held from its touchdown on (see rewards.py)
+        if c.get("d_until_landing"):  # jump forward: the travel is held from the first touchdown on (rewards.py)
             forward, d_bar = self.first_landing_forward or (forward, d_bar)
-            drift = abs(forward) if self.first_landing_forward else None  # r_d of a jump in place: from touchdown
+        if c.get("d_at_touchdown"):  # jump in place: r_d is paid once, at the first touchdown (rewards.py)
+            drift = abs(self.first_landing_forward[0]) if landed is not None and len(landed) == 1 else None
         h = self.z
         if self.h_until_landing and self.first_landing_forward:
             h = 0.0  # below any h_min: r_h pays nothing once the first jump has landed
@@ -733,120 +714,121 @@ class Stage1Controller:
         return self.home, self.task != "backflip"
 
 
+def mlp_forward(layers, x):
+    """A [64, 64] tanh network's output (Sec. IV-A): layers [(W, b), ...], tanh between them."""
+    for i, (W, b) in enumerate(layers):
+        x = W @ x + b
+        if i < len(layers) - 1:
+            x = np.tanh(x)
+    return x
+
+
+class NetworkController:
+    """Stage 2's network as a controller: its mean action alone, no selector, no filter."""
+
+    def __init__(self, layers, mean, std):
+        self.layers, self.mean, self.std = layers, mean, std
+
+    def reset(self):
+        pass
+
+    def act(self, obs, info):
+        s = np.clip((obs - self.mean) / self.std, -10.0, 10.0)
+        return np.clip(mlp_forward(self.layers, s), -1.0, 1.0), False
+
+
+# --- policy files: named arrays and a JSON header, no pickles ------------------------------------
 class PolicyFileError(ValueError):
     """A policy file that is missing, unreadable or made for something else."""
 
 
-def save_stage1(path, params, task, robot, config):
-    """Write a stage-1 policy file atomically: named arrays + metadata, no pickles."""
-    arrays = {k: np.asarray(v) for k, v in params.items() if k != "kind"}
-    meta = {"format": "go1-stage1", "kind": params["kind"], "task": task, "robot": robot,
-            "stage": 1, "obs_dim": OBS_DIM, "act_dim": ACT_DIM, "config": config}
+FORMATS = {1: "go1-stage1", 2: "go1-stage2"}
+
+
+def save_policy(path, arrays, stage, task, robot, config):
+    """Stage 1: W, b (Eq. (1)), obs_mean, obs_std. Stage 2: the actor's layers W0, b0, W1, ..., log_std,
+    obs_mean, obs_std. Written atomically."""
+    meta = {"format": FORMATS[stage], "kind": "linear" if stage == 1 else "mlp", "task": task, "robot": robot,
+            "stage": stage, "obs_dim": OBS_DIM if stage == 1 else OBS_DIM_FLIGHT, "act_dim": ACT_DIM, "config": config}
     common.write_file(path, lambda f: np.savez(f, meta=np.array(json.dumps(meta)), **arrays))
+
+
+def load_policy(path, task=None, robot=None, stage=None):
+    """A policy file, checked against the task, robot and stage asked for (None: any). -> (arrays, meta)."""
+    if not os.path.isfile(path):
+        raise PolicyFileError(f"{path} is a folder, not a policy file" if os.path.isdir(path) else
+                              f"policy file {path} does not exist")
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            arrays = {k: f[k].astype(float) for k in f.files if k != "meta"}
+            meta = json.loads(str(f["meta"]))
+        meta["stage"] = next(n for n, name in FORMATS.items() if meta["format"] == name)
+    except Exception as e:  # zip, npy or json damage, or another file: all mean the same to the user
+        raise PolicyFileError(f"{path} is not a readable policy file of this project ({type(e).__name__})") from None
+    if task is not None and meta["task"] != task:
+        raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task} (--task {meta['task']})")
+    if robot is not None and meta["robot"] != robot:
+        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} (--robot {meta['robot']})")
+    if stage is not None and meta["stage"] != stage:
+        raise PolicyFileError(f"{path} is a stage-{meta['stage']} policy file, not a stage-{stage} one")
+    dim = OBS_DIM if meta["stage"] == 1 else OBS_DIM_FLIGHT
+    if arrays["obs_mean"].shape != (dim,) or arrays["obs_std"].shape != (dim,):
+        raise PolicyFileError(f"{path} has a normaliser for {arrays['obs_mean'].shape} observations, "
+                              f"stage {meta['stage']} uses ({dim},)")
+    return arrays, meta
+
+
+def policy_controller(arrays, meta, env):
+    """A policy file's controller in env: stage 1's policy with its filter and selector, or stage 2's network."""
+    if meta["stage"] == 1:
+        return Stage1Controller(arrays, env.home_action, meta["task"])
+    layers = [(arrays[f"W{i}"], arrays[f"b{i}"]) for i in range(sum(k[0] == "W" for k in arrays))]
+    return NetworkController(layers, arrays["obs_mean"], arrays["obs_std"])
 
 
 # --- the robot a run trains, and the robot a policy file was trained on -------------------------
 SPRING_FLAGS = {"k_hip": "k_hip", "k_thigh": "k_thigh", "k_calf": "k_calf", "spring_damping": "c"}
 
 
-def spring_params(given, base=None):
-    """SpringParams: base (springs.py's defaults if None) with the flags of `given` (a dict of
-    k_hip, k_thigh, k_calf, spring_damping; None keeps base's value) on top."""
+def robot_springs(robot, given, base=None):
+    """The springs of a robot: base (springs.py's if None) with the spring flags of `given` (a dict;
+    None keeps base's value) on top; None for the rigid robot, which takes no spring flags."""
+    if robot not in ROBOTS:
+        raise ValueError(f"unknown robot {robot!r}; choose one of {', '.join(ROBOTS)}")
     changes = {field: float(given[flag]) for flag, field in SPRING_FLAGS.items() if given.get(flag) is not None}
+    if robot == "rigid" and changes:
+        raise ValueError("the spring flags (--k-hip, --k-thigh, --k-calf, --spring-damping) are for the springs robot, "
+                         "not the rigid one")
     for flag, field in SPRING_FLAGS.items():
         if changes.get(field, 0.0) < 0.0:
             raise ValueError(f"--{flag.replace('_', '-')} must be zero or positive, got {changes[field]}")
-    return replace(base or SpringParams(), **changes)
+    return replace(base or SpringParams(), **changes) if robot == "springs" else None
 
 
-def with_springs(cfg, base=None):
-    """Settings (a namespace) with the spring flags filled in from base (springs.py's if None), for
-    the springs robot; the rigid robot's stay None."""
-    if cfg.robot != "springs":
+def with_springs(cfg, springs):
+    """Settings (a namespace) with the spring flags filled in from springs (unchanged for the rigid robot)."""
+    if springs is None:
         return cfg
-    p = spring_params(vars(cfg), base)
-    return SimpleNamespace(**vars(cfg) | dict(k_hip=p.k_hip, k_thigh=p.k_thigh, k_calf=p.k_calf, spring_damping=p.c))
+    return SimpleNamespace(**vars(cfg) | dict(k_hip=springs.k_hip, k_thigh=springs.k_thigh, k_calf=springs.k_calf,
+                                              spring_damping=springs.c))
 
 
-def check_spring_flags(robot, given):
-    if robot != "springs" and any(given.get(flag) is not None for flag in SPRING_FLAGS):
-        raise ValueError("the spring flags (--k-hip, --k-thigh, --k-calf, --spring-damping) are for the springs robot, "
-                         "not the rigid one")
+def robot_config(springs):
+    """What a config and a policy file record of the robot: every k, c and rest angle (None: rigid)."""
+    return asdict(springs) if springs else None
 
 
-def check_robot(cfg):
-    """A run's robot: springs or rigid, spring flags only for springs, none of them negative."""
-    if cfg.robot not in ROBOTS:
-        raise ValueError(f"unknown robot {cfg.robot!r}; choose one of {', '.join(ROBOTS)}")
-    check_spring_flags(cfg.robot, vars(cfg))
-    spring_params(vars(cfg))
-
-
-def check_file_matches(path, meta, task, robot):
-    """A policy file's task and robot against the ones asked for (None: any)."""
-    if task is not None and meta["task"] != task:
-        raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task} (--task {meta['task']})")
-    if robot is not None and meta["robot"] != robot:
-        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} "
-                              f"(--robot {meta['robot']})")
-
-
-def robot_config(robot, params):
-    """What a config and a policy file record of the robot: every k, c and rest angle."""
-    return asdict(params) if robot == "springs" else None
-
-
-def trained_springs(path, meta, given=None):
-    """The springs a policy file was trained with, `given` flags on top. -> (SpringParams or None
-    for the rigid robot, [one-line notes]): a file that does not record its springs, or flags
-    that differ from the file's, are named in a note."""
-    given = given or {}
-    check_spring_flags(meta["robot"], given)
-    if meta["robot"] != "springs":
-        return None, []
-    saved = (meta.get("config") or {}).get("spring_params")
-    notes = []
-    if saved is None:
-        base = SpringParams()
-        notes.append(f"{path} does not record its springs (a file from before they were saved); using "
-                     f"springs.py's k_thigh={base.k_thigh:g}, k_calf={base.k_calf:g}, c={base.c:g}")
-    else:
-        base = SpringParams(**saved)
-    params = spring_params(given, base)
-    diff = [f"{k}={getattr(params, k):g} (trained with {getattr(base, k):g})"
-            for k in asdict(params) if getattr(params, k) != getattr(base, k)]
-    if diff:
-        notes.append(f"{path}: a different robot than it was trained on: " + ", ".join(diff))
-    return params, notes
-
-
-def check_policy_path(path, ext):
-    """A policy file's path: a file, with the extension of its stage (.npz stage 1, .pt stage 2)."""
-    if not os.path.isfile(path):
-        raise PolicyFileError(f"{path} is a folder, not a policy file" if os.path.isdir(path) else
-                              f"policy file {path} does not exist")
-    if not path.endswith(ext):
-        raise PolicyFileError(f"{path} is not a stage-{1 if ext == '.npz' else 2} policy file (those end in {ext})")
-
-
-def load_stage1(path, task=None, robot=None):
-    """Read a stage-1 policy file; checks its kind, task, robot and shapes. -> (params, meta)."""
-    check_policy_path(path, ".npz")
-    try:
-        with np.load(path, allow_pickle=False) as f:
-            data = {k: f[k] for k in f.files}
-        meta = json.loads(str(data.pop("meta")))
-    except Exception as e:  # zip, npy or json damage all mean the same to the user
-        raise PolicyFileError(f"{path} is not a readable stage-1 policy file ({type(e).__name__})") from None
-    if meta.get("format") != "go1-stage1" or meta.get("kind") != "linear":
-        raise PolicyFileError(f"{path} is not a stage-1 policy file")
-    check_file_matches(path, meta, task, robot)
-    params = {k: v.astype(float) for k, v in data.items()}
-    params["kind"] = meta["kind"]
-    if params["obs_mean"].shape != (OBS_DIM,) or params["obs_std"].shape != (OBS_DIM,):
-        raise PolicyFileError(f"{path} has a normaliser for {params['obs_mean'].shape} observations, "
-                              f"this world gives ({OBS_DIM},)")
-    return params, meta
+def trained_springs(path, meta, given):
+    """The springs a policy file was trained with (every k, c and rest angle it records), the spring
+    flags of `given` on top. -> (SpringParams, or None for the rigid robot; a note where they differ, or '')."""
+    saved = meta["config"].get("spring_params")
+    if meta["robot"] == "springs" and not saved:
+        raise PolicyFileError(f"{path} does not record its springs (every file this project writes does)")
+    base = SpringParams(**(saved or {}))
+    springs = robot_springs(meta["robot"], given, base)
+    diff = [f"{k}={v:g} (trained with {getattr(base, k):g})" for k, v in asdict(springs).items()
+            if v != getattr(base, k)] if springs else []
+    return springs, f"{path}: a different robot than it was trained on: {', '.join(diff)}" if diff else ""
 
 
 def run_episode(env, controller, seed=None, record=False, on_step=None):
@@ -875,30 +857,18 @@ def open_loop_jump(springs):
     """Crouch 0.5 s, extend 0.25 s, land with the soft gains (a check of the world, not in the paper)."""
     env = Go1Env("jump_in_place", springs=springs, obs_noise=False)
     env.reset()
-    crouch = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])
-    extend = np.array([0.0, -1.0, 1.0, 0.0, -1.0, 1.0])
-    info = None
     for k in range(env.max_steps):
-        if k < 50:
-            out = env.step(crouch)
-        elif k < 75:
-            out = env.step(extend)
-        else:
-            out = env.step(env.home_action, landing=True)
-        info = out[4]
-        if out[2] or out[3]:
+        a = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0]) * (1 if k < 50 else -1)  # crouch, then extend
+        _, _, terminated, truncated, info = env.step(a if k < 75 else env.home_action, landing=k >= 75)
+        if terminated or truncated:
             break
     env.close()
-    return info["metrics"], info.get("reason")
-
-
-def main():
-    for springs in (False, True):
-        m, reason = open_loop_jump(springs)
-        print(f"{robot_name(springs):8s} open-loop jump: max_height {m['max_height']:.3f} m, "
-              f"distance {m['distance']:+.3f} m, landing_force {m['landing_force']:.0f} N, "
-              f"jumps {m['jumps']}, success {m['success']} ({reason})")
+    return info["metrics"], info["reason"]
 
 
 if __name__ == "__main__":
-    main()
+    for springs in (False, True):
+        m, reason = open_loop_jump(springs)
+        print(f"{'springs' if springs else 'rigid':8s} open-loop jump: max_height {m['max_height']:.3f} m, distance "
+              f"{m['distance']:+.3f} m, landing_force {m['landing_force']:.0f} N, jumps {m['jumps']}, success "
+              f"{m['success']} ({reason})")

@@ -15,13 +15,13 @@ PPO (Schulman et al. 2017) trains the policy of Eq. (2), a network NN(s), per up
                                                         the time limit bootstraps with V(s_T)
     for epochs, for minibatches:  L = -min(rho A, clip(rho, 1 - eps, 1 + eps) A) + vf_coef (V - R)^2
                                   rho = pi(a|s) / pi_old(a|s)
-Every select_every updates the mean policy is scored on fixed episodes; policy.pt keeps the best
+Every select_every updates the mean policy is scored on fixed episodes; policy.npz keeps the best
 one, and fine-tuning stops after `patience` scorings without a better score.
 
     python ppo.py --task jump_in_place --robot springs --init results/jump_in_place_springs/seed1/stage1.npz
 
 Run folder (default runs/<task>_<robot>_stage2_seed<seed>): config.json, progress.csv, checkpoint.pt
-(--resume continues the run exactly) and policy.pt (what evaluate.py loads). Every episode is seeded
+(--resume continues the run exactly) and policy.npz (what evaluate.py loads). Every episode is seeded
 from (seed, update, index), so a run is the same for any number of workers.
 """
 import copy
@@ -40,7 +40,7 @@ import torch.nn as nn
 import common
 import go1_env
 import rewards
-from go1_env import ACT_DIM, OBS_DIM_FLIGHT, Go1Env, PolicyFileError, Stage1Controller
+from go1_env import ACT_DIM, OBS_DIM_FLIGHT, Go1Env, NetworkController, Stage1Controller, mlp_forward
 from springs import SpringParams
 
 torch.set_num_threads(1)
@@ -97,19 +97,18 @@ def check(cfg):
                                 "w_a", "w_b"),
                           ("bc_steps", "bc_epochs", "bc_noise", "imitation_steps", "finetune_steps", "select_every",
                            "patience", "workers"))
-    for bad, message in (
-            (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
-            (cfg.imitation_steps + cfg.finetune_steps <= 0,
-             "the budget imitation_steps + finetune_steps must be positive"),
-            (cfg.bc_select and not (cfg.select_every and cfg.bc_steps),
-             "bc_select needs bc_steps and select_every (the fine-tuned networks must be scored too)"),
-            (cfg.freeze_norm and not cfg.bc_steps,
-             "freeze_norm needs bc_steps (the normaliser it keeps is the cloning's)"),
-            (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"),
-             f"h_until_landing is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")):
+    for bad, message in ((not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
+                         (cfg.imitation_steps + cfg.finetune_steps <= 0, "the budget imitation_steps + finetune_steps "
+                          "must be positive"),
+                         (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and "
+                          "select_every (the fine-tuned networks must be scored too)"),
+                         (cfg.freeze_norm and not cfg.bc_steps, "freeze_norm needs bc_steps (the normaliser it keeps "
+                          "is the cloning's)"),
+                         (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"), "h_until_landing"
+                          f" is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")):
         if bad:
             raise ValueError(message)
-    go1_env.check_robot(cfg)
+    go1_env.robot_springs(cfg.robot, vars(cfg))
 
 
 # --- networks (Sec. IV-A: [64, 64] tanh for both) ------------------------------------------------
@@ -144,22 +143,10 @@ def numpy_weights(net):
     return [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in net if isinstance(m, nn.Linear)]
 
 
-def np_forward(layers, x):
-    for i, (W, b) in enumerate(layers):
-        x = W @ x + b
-        if i < len(layers) - 1:
-            x = np.tanh(x)
-    return x
-
-
 # Not in the paper: with critic_privileged the value network also gets the forward travel x - x0 [m],
 # the forward velocity [m/s] and the elapsed fraction of the episode, on which the value of a state
 # depends when r_d pays the travel (without them the critic cannot tell a long jump from a short one).
 PRIVILEGED = 3
-
-
-def privileged(env, info):
-    return [info["pos"][0] - env.x0, info["vel"][0], info["t"] / env.max_steps]
 
 
 class RunningNorm:
@@ -224,7 +211,7 @@ def stage2_env(c, seed=0):
 class RolloutWorker:
     """One world and its stage-1 controller (the imitation target and the cloning teacher)."""
 
-    def __init__(self, c, stage1_params):
+    def __init__(self, c, stage1_params, index=0):  # every episode is reset with its own seed: index seeds nothing
         self.c, self.env = c, stage2_env(c)
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"])
 
@@ -232,7 +219,9 @@ class RolloutWorker:
         self.env.close()
 
     def critic_input(self, s, info):
-        return np.concatenate([s, privileged(self.env, info)]) if self.c["critic_privileged"] else s
+        env = self.env
+        return np.concatenate([s, [info["pos"][0] - env.x0, info["vel"][0], info["t"] / env.max_steps]]) \
+            if self.c["critic_privileged"] else s
 
     def episode(self, job):
         """One episode. phase: imitation | finetune (the network acts), teacher (stage 1 acts: cloning
@@ -246,7 +235,7 @@ class RolloutWorker:
         out, ep_return, terms = {k: [] for k in keys}, 0.0, {}
         while True:
             s = np.clip((obs - mean) / std, -10.0, 10.0)
-            mu = np_forward(actor, s)
+            mu = mlp_forward(actor, s)
             a = mu + std_a * rng.standard_normal(ACT_DIM)
             logp = float(-0.5 * (((a - mu) / std_a) ** 2).sum() - np.log(std_a).sum()
                          - 0.5 * ACT_DIM * math.log(2 * math.pi))
@@ -260,7 +249,7 @@ class RolloutWorker:
             c_in = self.critic_input(s, info)
             obs_next, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             r = rewards.r_imitation(a_env, a_ars, self.c["w_a"], self.c["w_b"]) if phase == "imitation" else r_env
-            for k, v in zip(keys, (obs, s, c_in, a, a_ars, logp, np_forward(critic, c_in)[0], r,
+            for k, v in zip(keys, (obs, s, c_in, a, a_ars, logp, mlp_forward(critic, c_in)[0], r,
                                    float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars)))):
                 out[k].append(v)
             ep_return += r
@@ -271,17 +260,13 @@ class RolloutWorker:
                 break
         out = {k: np.array(v) for k, v in out.items()}
         s = np.clip((obs - mean) / std, -10.0, 10.0)
-        out["last_value"] = float(np_forward(critic, self.critic_input(s, info))[0]) if truncated else 0.0
+        out["last_value"] = float(mlp_forward(critic, self.critic_input(s, info))[0]) if truncated else 0.0
         m = info["metrics"]
         out["episode"] = {"return": ep_return, "terms": terms, **{k: m[k] for k in EPISODE_METRICS}}
         return out
 
 
 EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")
-
-
-def make_worker(c, stage1_params, index):
-    return RolloutWorker(c, stage1_params)
 
 
 def collect(pool, model, norm, phase, n_steps, seeds):
@@ -293,7 +278,7 @@ def collect(pool, model, norm, phase, n_steps, seeds):
 
 def select_score(env, model, norm, seed, n_episodes):
     """Mean dense return of the mean action on n_episodes fixed episodes (seeds of their own)."""
-    runner = Stage2Runner(numpy_weights(model.actor), norm.mean.copy(), norm.std.copy())
+    runner = NetworkController(numpy_weights(model.actor), norm.mean.copy(), norm.std.copy())
     seeds = [common.train_seed(seed, "ppo_select", e) for e in range(n_episodes)]
     return float(np.mean([go1_env.run_episode(env, runner, seed=s)[0] for s in seeds]))
 
@@ -388,13 +373,13 @@ PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", *
 
 def train(cfg):
     check(cfg)
-    stage1_params, stage1_meta = go1_env.load_stage1(cfg.init, task=cfg.task, robot=cfg.robot)
-    springs, notes = go1_env.trained_springs(cfg.init, stage1_meta, vars(cfg))
-    for note in notes:
+    stage1_params, stage1_meta = go1_env.load_policy(cfg.init, cfg.task, cfg.robot, stage=1)
+    springs, note = go1_env.trained_springs(cfg.init, stage1_meta, vars(cfg))
+    if note:
         print(f"note: {note}", flush=True)
     cfg = go1_env.with_springs(cfg, springs)
     run_dir = common.run_folder(cfg, 2)
-    config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(cfg.robot, springs))
+    config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(springs))
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
     torch.manual_seed(cfg.seed)
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
@@ -420,18 +405,18 @@ def train(cfg):
               "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2)} | st
         common.write_file(path("checkpoint.pt"), torch_bytes(ck))
 
-    def keep(score):  # policy.pt: the best-scored network so far (the latest before any scoring)
+    def keep(score):  # policy.npz: the best-scored network so far (the latest before any scoring)
         if score is not None:
             st["best_score"], st["best_update"] = score, st["update"]
         scored = {} if score is None else {"selected_update": st["update"], "selected_score": score}
-        save_policy(path("policy.pt"), model, norm, cfg.task, cfg.robot, config | scored)
+        save_policy(path("policy.npz"), model, norm, cfg.task, cfg.robot, config | scored)
 
     select_env = []  # made once, in this process, while the workers wait
 
     def score(m, n):
         select_env[:] = select_env or [stage2_env(config)]
         return select_score(select_env[0], m, n, cfg.seed, cfg.select_episodes)
-    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, functools.partial(make_worker, config, stage1_params),
+    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, functools.partial(RolloutWorker, config, stage1_params),
                              RolloutWorker.episode)
     try:
         if cfg.bc_steps > 0 and not resuming:
@@ -506,14 +491,11 @@ def train(cfg):
         pool.close()
         for env in select_env:
             env.close()
-    print(f"done: {run_dir}/policy.pt", flush=True)
+    print(f"done: {run_dir}/policy.npz", flush=True)
     return run_dir
 
 
-# --- the policy file -----------------------------------------------------------------------------
-FORMAT = "go1-stage2"
-
-
+# --- the policy file ------------------------------------------------------------------------------
 def torch_bytes(obj):
     """A writer of obj's torch serialisation, made in memory first: a full disk then fails in the
     file's write (an error that names the file), not inside torch."""
@@ -523,48 +505,10 @@ def torch_bytes(obj):
 
 
 def save_policy(path, model, norm, task, robot, config):
-    obj = {"format": FORMAT, "task": task, "robot": robot, "stage": 2, "obs_dim": OBS_DIM_FLIGHT,
-           "act_dim": ACT_DIM, "actor": model.actor.state_dict(), "log_std": model.log_std.detach().clone(),
-           "obs_mean": torch.tensor(norm.mean), "obs_std": torch.tensor(norm.std), "config": json.dumps(config)}
-    common.write_file(path, torch_bytes(obj))
-
-
-def load_policy(path, task=None, robot=None):
-    """-> (actor layers as numpy, obs_mean, obs_std, meta); checks format, task, robot, sizes."""
-    go1_env.check_policy_path(path, ".pt")
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:
-        raise PolicyFileError(f"{path} is not a readable stage-2 policy file ({type(e).__name__})") from None
-    if not isinstance(obj, dict) or obj.get("format") != FORMAT:
-        raise PolicyFileError(f"{path} is not a stage-2 policy file")
-    go1_env.check_file_matches(path, obj, task, robot)
-    if obj["obs_dim"] != OBS_DIM_FLIGHT or tuple(obj["obs_mean"].shape) != (OBS_DIM_FLIGHT,):
-        raise PolicyFileError(f"{path} expects {obj['obs_dim']}-D observations, stage 2 uses {OBS_DIM_FLIGHT}")
-    net = mlp(OBS_DIM_FLIGHT, ACT_DIM)
-    net.load_state_dict(obj["actor"])
-    meta = {k: obj[k] for k in ("task", "robot", "stage", "obs_dim")} | {"config": json.loads(obj["config"])}
-    return numpy_weights(net), obj["obs_mean"].numpy(), obj["obs_std"].numpy(), meta
-
-
-class Stage2Runner:
-    """The trained network as a controller: the mean action, no selector, no filter."""
-
-    def __init__(self, layers, mean, std):
-        self.layers, self.mean, self.std = layers, mean, std
-
-    def reset(self):
-        pass
-
-    def act(self, obs, info):
-        s = np.clip((obs - self.mean) / self.std, -10.0, 10.0)
-        return np.clip(np_forward(self.layers, s), -1.0, 1.0), False
-
-
-def load_stage2_runner(path):
-    """For evaluate.py: -> (stage, meta, make(env) -> controller)."""
-    layers, mean, std, meta = load_policy(path)
-    return 2, meta, lambda env: Stage2Runner(layers, mean, std)
+    """The actor's layers W0, b0, ..., its log std and the normaliser, in the format of stage 1's files."""
+    arrays = {f"{n}{i}": a for i, layer in enumerate(numpy_weights(model.actor)) for n, a in zip("Wb", layer)}
+    arrays |= {"log_std": model.log_std.detach().numpy().copy(), "obs_mean": norm.mean, "obs_std": norm.std}
+    go1_env.save_policy(path, arrays, 2, task, robot, config)
 
 
 def main(argv=None):

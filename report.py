@@ -67,10 +67,10 @@ def collect(results_dir):
 def better_stage(seed_dir):
     """The policy file of the stage that succeeds more often (stage 2 on a tie), or ''."""
     best, rate = "", -1.0
-    for name, ext in (("stage2", "pt"), ("stage1", "npz")):
+    for name in ("stage2", "stage1"):
         ev = load(os.path.join(seed_dir, f"eval_{name}.json"))
         if ev and ev["summary"]["success"]["mean"] > rate:
-            best, rate = os.path.join(seed_dir, f"{name}.{ext}"), ev["summary"]["success"]["mean"]
+            best, rate = os.path.join(seed_dir, f"{name}.npz"), ev["summary"]["success"]["mean"]
     return best
 
 

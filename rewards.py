@@ -91,12 +91,13 @@ STAGE2 = {
 # h_min=0.29.
 STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 
-# Jump in place, changed here from Table IV (measured, see NOTES.md), for both robots: d is the
-# trunk's travel x - x0 at the first touchdown (the jump's distance), held from then on, and r_d pays
-# a_d = 0.005 exp(-5 d) at every step after that touchdown (nothing before). Table IV's r_d (a_d 6.5e-4,
-# b_d 40, at every step) paid 0.02-0.04 per episode and is flat past 0.1 m: the springs' seed-2
-# jump landed +0.25 m ahead. With this r_d: 1.278 m, +0.02 m (the same seed and budget).
-STAGE2["jump_in_place"].update(d_until_landing=True, a_d=0.005, b_d=5.0)
+# Jump in place, changed here from Table IV (measured, see NOTES.md), for both robots: r_d is paid
+# once, at the first touchdown: a_d exp(-b_d d) h_n, d = |x - x0| then, h_n = clip((h_bar - h_min) /
+# (h_max - h_min), 0, 1) the jump's height over the floor of r_h. Table IV's r_d (a_d 6.5e-4, b_d 40,
+# at every step) paid 0.02-0.04 per episode and is flat past 0.1 m: the springs' seed-2 jump landed
+# +0.25 m ahead. Paid at every step from the touchdown on (a_d 0.005, b_d 5), it held seed 2 at +0.02 m
+# but seed 1 learnt to hop 7 cm at once and stand, paid for the rest of the episode.
+STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=0.5, b_d=5.0)
 
 # Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every
 # step, PPO fine-tuning learns to hop forward three to ten times, each hop short (first jump 0.33-
@@ -251,9 +252,11 @@ def r_c(f, c):
     return -c["a_c"] * f if f >= c["f_min"] else 0.0
 
 
-def r_d_jip(d, c):
-    """Eq. (11), jump in place: g_d(d), stay where you started; 0 while d is None (not landed yet)."""
-    return 0.0 if d is None else kernel(d, c["a_d"], c["b_d"])
+def r_d_jip(d, h_bar, c):
+    """Eq. (11), jump in place: g_d(d), stay where you started; 0 where d is None. With d_at_touchdown
+    (changed here, see STAGE2) it is paid once, scaled by the jump's height over h_min."""
+    h_n = normalise(h_bar - c["h_min"], c["h_max"] - c["h_min"]) if c.get("d_at_touchdown") else 1.0
+    return 0.0 if d is None else kernel(d, c["a_d"], c["b_d"]) * h_n
 
 
 def r_d_jf(d, c):
@@ -328,7 +331,7 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
             [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps], c)
         return sum(terms.values()), terms
     if task == "jump_in_place":
-        terms["r_d"] = r_d_jip(drift, c)
+        terms["r_d"] = r_d_jip(drift, h_bar, c)
         terms["r_bonus"] = r_bonus2_jip(h_bar, early, c) if done else 0.0
     else:
         terms["r_d"] = r_d_jf(forward, c)

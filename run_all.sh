@@ -66,27 +66,27 @@ launch() {  # launch LOG CMD...: CMD in a free slot, its output in LOG, then "${
   after=(true)
 }
 copy() { cp "$1" "$2.tmp" && mv "$2.tmp" "$2"; }  # never half a file
-finish() {  # finish N RUN_FOLDER OUT EXT LOG: the run's files into the results, the policy last
+finish() {  # finish N RUN_FOLDER OUT LOG: the run's files into the results, the policy last
   copy "$2/progress.csv" "$3/stage$1_progress.csv" && copy "$2/config.json" "$3/stage$1_config.json" &&
-    copy "$2/policy.$4" "$3/stage$1.$4" && echo "  $3 stage $1: $(tail -n 1 "$5")"
+    copy "$2/policy.npz" "$3/stage$1.npz" && echo "  $3 stage $1: $(tail -n 1 "$4")"
 }
 
 # --- training: `train N MOTION [flags]` runs stage N of a task_robot line for every seed -------------
 train() {
-  local n=$1 name=$2 line=${2%_rand} seed ext=npz script=ars.py set=(--set max_env_steps=600,n_directions=2,n_top=1,select_episodes=2); shift 2
+  local n=$1 name=$2 line=${2%_rand} seed script=ars.py set=(--set max_env_steps=600,n_directions=2,n_top=1,select_episodes=2); shift 2
   motion "$name" || return 0
   if [ "$n" = 2 ]; then
-    ext=pt script=ppo.py
+    script=ppo.py
     set=(--set bc_steps=400,bc_rounds=2,imitation_steps=512,finetune_steps=1024,rollout_steps=512,select_episodes=1)
   fi
   [ "$SMOKE" = 1 ] || set=()
   for seed in $SEEDS; do
     local out="$RESULTS_DIR/$name/seed$seed" dir="$RUN/$name/seed$seed"
-    if [ -f "$out/stage$n.$ext" ]; then echo "= $out/stage$n.$ext exists, skipping"; continue; fi
+    if [ -f "$out/stage$n.npz" ]; then echo "= $out/stage$n.npz exists, skipping"; continue; fi
     local cmd=(python "$script" --task "${line%_*}" --robot "${line##*_}" --seed "$seed")
     if [ "$n" = 2 ]; then cmd+=(--init "$out/stage1.npz"); fi
     [ "$DRY_RUN" = 1 ] || mkdir -p "$dir" "$out"
-    after=(finish "$n" "$dir/stage$n" "$out" "$ext" "$dir/stage$n.log")
+    after=(finish "$n" "$dir/stage$n" "$out" "$dir/stage$n.log")
     launch "$dir/stage$n.log" "${cmd[@]}" --workers 1 --run-dir "$dir/stage$n" --resume "${set[@]}" "$@"
   done
 }
@@ -124,7 +124,7 @@ evaluate() {  # evaluate POLICY JSON [flags]: skipped where the JSON is newer th
   fi
 }
 if want eval; then
-  for name in $(ls "$RESULTS_DIR" 2>/dev/null); do for seed in $SEEDS; do for stage in stage1.npz stage2.pt; do
+  for name in $(ls "$RESULTS_DIR" 2>/dev/null); do for seed in $SEEDS; do for stage in stage1.npz stage2.npz; do
     d="$RESULTS_DIR/$name/seed$seed" && motion "$name" || continue
     evaluate "$d/$stage" "$d/eval_${stage%.*}.json" $EVAL
     [[ "$name" != jump_*_springs* ]] || evaluate "$d/$stage" "$d/eval_${stage%.*}_rand.json" $RAND

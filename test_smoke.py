@@ -339,8 +339,9 @@ def test_stage2_terms_by_hand():
     assert rewards.r_h(0.33, c) == 0.0 and rewards.r_h(0.40, c) == 0.0  # standing earns no height
     assert rewards.r_c(900.0, c) == pytest.approx(-1.5e-4 * 900)
     assert rewards.r_c(700.0, c) == 0.0
-    assert rewards.r_d_jip(0.05, c) == pytest.approx(0.005 * math.exp(-5 * 0.05))  # a_d, b_d changed
-    assert rewards.r_d_jip(None, c) == 0.0  # before the touchdown
+    # a_d, b_d changed, paid once at the touchdown and scaled by the jump's height over h_min
+    assert rewards.r_d_jip(0.05, 1.2, c) == pytest.approx(0.5 * math.exp(-5 * 0.05) * (1.2 - 0.45) / (1.3 - 0.45))
+    assert rewards.r_d_jip(0.0, 0.40, c) == 0.0 and rewards.r_d_jip(None, 1.2, c) == 0.0  # a hop; no touchdown
     dtau = np.array([3.0, 4.0, 0, 0, 0, 0])
     assert rewards.r_s(dtau, c) == pytest.approx(3e-3 * math.exp(-0.1 * 5.0))
     assert rewards.r_theta(-0.1, c) == pytest.approx(4.2e-3 * math.exp(-2.6))
@@ -449,7 +450,7 @@ def test_butterworth_step_response():
 def test_behaviour_selector_phases():
     """The selector's guards (Sec. II-C) on hand-made states, for the jumps, pronk and back-flip."""
     home = np.array([0, 0, 0.199, 0, 0, 0.199])
-    params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.full(6, 0.5),
+    params = {"W": np.zeros((6, OBS_DIM)), "b": np.full(6, 0.5),
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
     obs = np.zeros(OBS_DIM)
     stand = {"vel": (0, 0, 0.0), "feet_in_contact": 4, "pitch_unwrapped": 0.0, "pitch0": 0.0}
@@ -510,7 +511,7 @@ def test_ars_end_to_end_and_resume(tmp_path):
     assert out.returncode == 0, out.stderr
     rows = _progress(a)
     assert len(rows) == 2  # iteration 1 of 4 episodes has at most 1200 steps: 1201 needs two
-    params, meta = go1_env.load_stage1(str(a / "policy.npz"), task="jump_in_place", robot="springs")
+    params, meta = go1_env.load_policy(str(a / "policy.npz"), task="jump_in_place", robot="springs")
     assert params["W"].shape == (6, OBS_DIM) and meta["config"]["n_directions"] == 2
     assert json.load(open(a / "config.json"))["task"] == "jump_in_place"
     # an existing run folder is not overwritten
@@ -555,25 +556,25 @@ def test_evaluate_bad_files(tmp_path):
 
 
 def test_policy_file_checks_task_and_robot(tmp_path):
-    params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
+    params = {"W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
     path = str(tmp_path / "p.npz")
-    go1_env.save_stage1(path, params, "jump_forward", "rigid", {})
+    go1_env.save_policy(path, params, 1, "jump_forward", "rigid", {})
     with pytest.raises(go1_env.PolicyFileError, match="task jump_forward"):
-        go1_env.load_stage1(path, task="jump_in_place")
+        go1_env.load_policy(path, task="jump_in_place")
     with pytest.raises(go1_env.PolicyFileError, match="rigid robot"):
-        go1_env.load_stage1(path, robot="springs")
+        go1_env.load_policy(path, robot="springs")
     bad = dict(params, obs_mean=np.zeros(16), obs_std=np.ones(16))
-    go1_env.save_stage1(path, bad, "jump_forward", "rigid", {})
+    go1_env.save_policy(path, bad, 1, "jump_forward", "rigid", {})
     with pytest.raises(go1_env.PolicyFileError, match="observations"):
-        go1_env.load_stage1(path)
+        go1_env.load_policy(path)
 
 
 # --- stage 2: PPO ---------------------------------------------------------------------------------
 def _stage1_file(path, task="jump_in_place", robot="springs"):
-    params = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.array([0, -0.5, 0.5, 0, -0.5, 0.5]),
+    params = {"W": np.zeros((6, OBS_DIM)), "b": np.array([0, -0.5, 0.5, 0, -0.5, 0.5]),
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
-    go1_env.save_stage1(str(path), params, task, robot, {"spring_params": go1_env.robot_config(robot, SpringParams())})
+    go1_env.save_policy(str(path), params, 1, task, robot, {"spring_params": go1_env.robot_config(SpringParams() if robot == "springs" else None)})
     return str(path)
 
 
@@ -620,25 +621,27 @@ def test_stage2_save_load_same_actions(tmp_path):
     model = ppo.ActorCritic()
     norm = ppo.RunningNorm(go1_env.OBS_DIM_FLIGHT)
     norm.update(np.random.default_rng(0).normal(size=(50, go1_env.OBS_DIM_FLIGHT)))
-    path = str(tmp_path / "p.pt")
+    path = str(tmp_path / "p.npz")
     ppo.save_policy(path, model, norm, "jump_in_place", "springs", {})
-    layers, mean, std, meta = ppo.load_policy(path, task="jump_in_place", robot="springs")
-    runner = ppo.Stage2Runner(layers, mean, std)
+    arrays, meta = go1_env.load_policy(path, task="jump_in_place", robot="springs", stage=2)
+    runner = go1_env.policy_controller(arrays, meta, None)
     obs = np.random.default_rng(1).normal(size=go1_env.OBS_DIM_FLIGHT)
     with torch.no_grad():
         direct = model.actor(torch.as_tensor(norm(obs), dtype=torch.float32)).clamp(-1, 1).numpy()
     assert runner.act(obs, {})[0] == pytest.approx(direct, abs=1e-5)
     with pytest.raises(go1_env.PolicyFileError, match="task jump_in_place"):
-        ppo.load_policy(path, task="jump_forward")
+        go1_env.load_policy(path, task="jump_forward")
     with pytest.raises(go1_env.PolicyFileError, match="springs robot"):
-        ppo.load_policy(path, robot="rigid")
+        go1_env.load_policy(path, robot="rigid")
+    with pytest.raises(go1_env.PolicyFileError, match="a stage-2 policy file, not a stage-1 one"):
+        go1_env.load_policy(path, stage=1)
 
 
 def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
     """--critic-privileged: the value inputs are the normalised observation, then x - x0, vx, t / T."""
     import dataclasses
     import ppo
-    params, _ = go1_env.load_stage1(_stage1_file(tmp_path / "s1.npz", task="jump_forward"))
+    params, _ = go1_env.load_policy(_stage1_file(tmp_path / "s1.npz", task="jump_forward"))
     cfg = vars(ppo.config(task="jump_forward", critic_privileged=True, obs_noise=False))
     cfg["spring_params"] = dataclasses.asdict(SpringParams())
     worker = ppo.RolloutWorker(cfg, params)
@@ -669,36 +672,41 @@ def test_ppo_end_to_end(tmp_path):
     import csv
     rows = list(csv.DictReader(open(run / "progress.csv")))
     assert [r["phase"] for r in rows] == ["imitation", "finetune"]
-    ev = run_script("evaluate.py", str(run / "policy.pt"), "--episodes", "1", "--json", str(tmp_path / "e.json"))
+    ev = run_script("evaluate.py", str(run / "policy.npz"), "--episodes", "1", "--json", str(tmp_path / "e.json"))
     assert ev.returncode == 0, ev.stderr
     report = json.load(open(tmp_path / "e.json"))
     assert report["stage"] == 2 and report["task"] == "jump_in_place"
     assert len(report["episodes"][0]["trajectory"]) > 10
 
 
-def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
-    # --select-every: policy.pt is the network of the best select_return, not the last update's
+def test_ppo_selection_keeps_the_best_scored_update(tmp_path, monkeypatch):
+    # --select-every: policy.npz is the network of the best select_return, not the last update's. The
+    # last scoring is made the worst (its real score - 100), so that this case always arises
     import csv
     import torch
     import ppo
+    real, calls = ppo.select_score, []
+
+    def score(*args):
+        calls.append(real(*args))
+        return calls[-1] - (100.0 if len(calls) == 4 else 0.0)
+    monkeypatch.setattr(ppo, "select_score", score)
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "1024",
-                     "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
-                     "--lr", "0.01", "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run))
-    assert out.returncode == 0, out.stderr
+    ppo.main(_cli("ppo.py", [*_ppo(init)[1:], "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps",
+                             "256", "--minibatch", "64", "--epochs", "2", "--workers", "1", "--lr", "0.01",
+                             "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run)]))
     rows = list(csv.DictReader(open(run / "progress.csv")))
     scores = [float(r["select_return"]) for r in rows]
-    assert len(scores) >= 3
+    assert len(scores) == len(calls) == 4
     best = int(np.argmax(scores))
-    assert best < len(scores) - 1  # the case in question: a later update scored lower (lr 0.01)
-    meta = ppo.load_policy(str(run / "policy.pt"))[3]["config"]
+    meta = go1_env.load_policy(str(run / "policy.npz"))[1]["config"]
     assert meta["selected_update"] == best + 1 and meta["selected_score"] == pytest.approx(scores[best])
     # scoring that network again gives its score: the file holds the scored weights and normaliser
-    layers, mean, std, _ = ppo.load_policy(str(run / "policy.pt"))
+    arrays, meta = go1_env.load_policy(str(run / "policy.npz"))
     env = Go1Env("jump_in_place", obs_noise=True, flight_flag=True, reward_stage=2)
     seed = common.train_seed(1, "ppo_select", 0)
-    total = go1_env.run_episode(env, ppo.Stage2Runner(layers, mean, std), seed=seed)[0]
+    total = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=seed)[0]
     env.close()
     assert total == pytest.approx(scores[best], rel=1e-5)
     assert torch.load(run / "checkpoint.pt", weights_only=True)["best_update"] == best + 1
@@ -706,7 +714,7 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path):
 
 def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
     # --bc-select: each cloning round's network is scored; fine-tuning starts from the best one,
-    # and policy.pt stays that clone (selected_update 0) unless a fine-tuned network scores higher
+    # and policy.npz stays that clone (selected_update 0) unless a fine-tuned network scores higher
     import csv
     import re
     import ppo
@@ -722,7 +730,7 @@ def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
     kept = int(re.search(r"keeps round (\d)'s network", out.stdout).group(1))
     assert kept == int(np.argmax(scores)) + 1
     tuned = float(list(csv.DictReader(open(run / "progress.csv")))[-1]["select_return"])
-    meta = ppo.load_policy(str(run / "policy.pt"))[3]["config"]
+    meta = go1_env.load_policy(str(run / "policy.npz"))[1]["config"]
     if max(scores) >= tuned:
         assert meta["selected_update"] == 0 and meta["selected_score"] == pytest.approx(max(scores), abs=1e-3)
     else:
@@ -744,11 +752,11 @@ def test_ppo_freeze_norm_keeps_the_clones_normaliser(tmp_path, freeze):
     ck = torch.load(run / "checkpoint.pt", weights_only=True)
     cloned = int(re.search(r"round 1/1: (\d+) steps", out.stdout).group(1))  # whole episodes, >= 400
     assert cloned >= 400 and ck["norm_n"] == cloned + (0 if freeze else ck["env_steps"])
-    mean = ppo.load_policy(str(run / "policy.pt"))[1]
+    mean = go1_env.load_policy(str(run / "policy.npz"))[0]["obs_mean"]
     assert np.allclose(mean, ck["norm_mean"].numpy())
 
 
-@pytest.mark.parametrize("case", ["task", "robot", "missing", "stage2_as_init"])
+@pytest.mark.parametrize("case", ["task", "robot", "missing", "junk", "stage2_as_init"])
 def test_ppo_rejects_wrong_init(tmp_path, case):
     if case == "task":
         init = _stage1_file(tmp_path / "s1.npz", task="jump_forward")
@@ -756,9 +764,13 @@ def test_ppo_rejects_wrong_init(tmp_path, case):
         init = _stage1_file(tmp_path / "s1.npz", robot="rigid")
     elif case == "missing":
         init = str(tmp_path / "none.npz")
-    else:
-        init = str(tmp_path / "junk.pt")
+    elif case == "junk":
+        init = str(tmp_path / "junk.npz")
         open(init, "wb").write(b"junk")
+    else:
+        import ppo
+        init = str(tmp_path / "s2.npz")
+        ppo.save_policy(init, ppo.ActorCritic(), ppo.RunningNorm(16), "jump_in_place", "springs", {})
     out = run_script(*_ppo(init), "--run-dir", str(tmp_path / "run"))
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
@@ -797,7 +809,7 @@ def test_run_all_smoke(tmp_path):
     res = tmp_path / "run" / "results"
     for name in ("jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
                  "pronk_springs", "backflip_springs", "jump_in_place_springs_rand", "jump_forward_springs_rand"):
-        for f in ("stage1.npz", "stage2.pt", "eval_stage1.json", "eval_stage2.json", "stage1_progress.csv",
+        for f in ("stage1.npz", "stage2.npz", "eval_stage1.json", "eval_stage2.json", "stage1_progress.csv",
                   "stage2_progress.csv", "stage1_config.json", "stage2_config.json"):
             assert (res / name / "seed1" / f).is_file(), f"{name}/seed1/{f} missing"
         assert (res / "figures" / f"{name}.gif").is_file()
@@ -805,7 +817,7 @@ def test_run_all_smoke(tmp_path):
     for name in ("jump_in_place_springs", "jump_forward_springs", "jump_in_place_springs_rand"):
         assert (res / name / "seed1" / "eval_stage2_rand.json").is_file()
     assert (res / "backflip_rigid" / "seed1" / "eval_stage1.json").is_file()
-    assert not (res / "backflip_rigid" / "seed1" / "stage2.pt").exists()
+    assert not (res / "backflip_rigid" / "seed1" / "stage2.npz").exists()
     for fig in ("trajectory_jump_forward.png", "pronk_limit_cycle.png", "randomisation.png"):
         assert (res / "figures" / fig).is_file(), fig
     md = (res / "RESULTS.md").read_text()
@@ -964,8 +976,8 @@ def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
     keys = ["search", "iteration", "env_steps", "mean_return", "max_return"]
     assert [[r[k] for k in keys] for r in _progress(cut)] == [[r[k] for k in keys] for r in _progress(whole)]
     assert {r["search"] for r in _progress(whole)} == {"0", "1", "2"}  # the restarts, killed among them
-    a, _ = go1_env.load_stage1(str(whole / "policy.npz"))
-    b, _ = go1_env.load_stage1(str(cut / "policy.npz"))
+    a, _ = go1_env.load_policy(str(whole / "policy.npz"))
+    b, _ = go1_env.load_policy(str(cut / "policy.npz"))
     assert np.array_equal(a["W"], b["W"]) and np.array_equal(a["obs_std"], b["obs_std"])
     assert not list(cut.glob("*.tmp*"))
 
@@ -1001,7 +1013,7 @@ def test_failing_or_dead_worker_stops_the_run():
     make = functools.partial(ars.make_env, ars.config(obs_noise=False))
     pool = common.WorkerPool(2, make, ars.rollout)
     try:
-        bad = {"kind": "linear", "W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
+        bad = {"W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
                "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
         with pytest.raises(RuntimeError, match=r"a worker failed: ValueError"):
             pool.run([(bad, 0)])
@@ -1009,7 +1021,7 @@ def test_failing_or_dead_worker_stops_the_run():
         pool.close()
     pool = common.WorkerPool(2, make, ars.rollout)
     try:
-        good = {"kind": "linear", "W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
+        good = {"W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
                 "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
         assert len(pool.run([(good, 0), (good, 1)])) == 2
         os.kill(list(pool.pool._processes)[1], signal.SIGKILL)  # one of the two worker processes
@@ -1080,17 +1092,15 @@ def test_truncated_policy_files(tmp_path):
     out = run_script("evaluate.py", str(cut))
     assert out.returncode == 2 and "not a readable" in out.stderr and "Traceback" not in out.stderr
     import ppo
-    import torch
-    path = str(tmp_path / "p.pt")
+    path = str(tmp_path / "p.npz")
     ppo.save_policy(path, ppo.ActorCritic(), ppo.RunningNorm(16), "jump_in_place", "springs", {})
     data = open(path, "rb").read()
-    cut_pt = tmp_path / "cut.pt"
-    cut_pt.write_bytes(data[: len(data) // 2])
-    out = run_script("evaluate.py", str(cut_pt))
+    (tmp_path / "cut2.npz").write_bytes(data[: len(data) // 2])
+    out = run_script("evaluate.py", str(tmp_path / "cut2.npz"))
     assert out.returncode == 2 and "not a readable" in out.stderr and "Traceback" not in out.stderr
-    torch.save({"something": 1}, str(tmp_path / "other.pt"))
-    out = run_script("evaluate.py", str(tmp_path / "other.pt"))
-    assert out.returncode == 2 and "not a stage-2 policy file" in out.stderr
+    np.savez(tmp_path / "other.npz", meta=np.array(json.dumps({"format": "something else"})), W=np.zeros(3))
+    out = run_script("evaluate.py", str(tmp_path / "other.npz"))
+    assert out.returncode == 2 and "not a readable policy file of this project" in out.stderr
 
 
 # --- pronk and back-flip rewards (Appendix B) ------------------------------------------------------
@@ -1145,7 +1155,7 @@ def test_backflip_stage1_bonus_follows_the_episode_success():
     """The env hands the reward its own success verdict: the bonus is paid exactly when the flip
     lands. The committed stage-1 flip lands on evaluation seed 1000 and not on 1019 (eval_stage1.json)."""
     import evaluate
-    _, _, env, flip = evaluate.policy_env(os.path.join(HERE, "results", "per_line", "backflip_springs", "stage1.npz"))
+    _, env, flip = evaluate.policy_env(os.path.join(HERE, "results", "per_line", "backflip_springs", "stage1.npz"))
     seen = set()
     for seed in (1000, 1019):
         total, info, _ = go1_env.run_episode(env, flip, seed=seed)
@@ -1217,8 +1227,8 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
     # until the first landing, then the travel of that touchdown; Table IV: x - x0 throughout
     c = dict(rewards.STAGE2["jump_forward"], d_until_landing=rule != "table_iv")
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
-    import evaluate  # the committed stage-1 jump drives: it lands about 0.86 m ahead
-    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
+    # the committed stage-1 jump drives: it lands about 0.86 m ahead
+    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
     paid_before, paid_after, moved_after = [], [], []
@@ -1235,7 +1245,7 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
             travel = env.first_landing_forward[0]
         assert info["terms"]["r_d"] == pytest.approx(c["k_d"] * min(max(travel, 0.0), c["d_max"]))
 
-    info = go1_env.run_episode(env, make(env), seed=0, on_step=check)[1]
+    info = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=0, on_step=check)[1]
     env.close()
     m = info["metrics"]
     assert m["jumps"] >= 1 and len(paid_after) > 10 and max(moved_after) - min(moved_after) > 1e-3
@@ -1245,44 +1255,37 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
         assert max(paid_after) == min(paid_after) > 0.0
 
 
-def test_jump_in_place_drift_paid_from_the_touchdown():
-    # Jump in place's r_d (rewards.py's change to Table IV): nothing before the first touchdown, then
-    # g_d of the travel at that touchdown, held while the trunk moves on
-    import evaluate
-    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/jump_in_place_springs/seed1/stage1.npz"))
+def test_jump_in_place_drift_paid_once_at_the_touchdown():
+    # Jump in place's r_d (rewards.py's change to Table IV): nothing but on the step of the first
+    # touchdown, where it is g_d of the travel then, times the jump's height over h_min
+    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/jump_in_place_springs/seed1/stage1.npz"))
     env = Go1Env("jump_in_place", obs_noise=False, reward_stage=2, flight_flag=True)
-    c, paid, moved = rewards.STAGE2["jump_in_place"], [], []
+    c, paid = rewards.STAGE2["jump_in_place"], []
 
     def check(info):
-        if "terms" not in info:
-            return
-        if env.first_landing_forward is None:
-            assert info["terms"]["r_d"] == 0.0
-        else:
-            held = env.first_landing_forward[0]
-            assert info["terms"]["r_d"] == pytest.approx(c["a_d"] * math.exp(-c["b_d"] * abs(held)))
-            paid.append(info["terms"]["r_d"])
-            moved.append(env.x - env.x0)
+        if "terms" in info and info["terms"]["r_d"] != 0.0:
+            d, h_n = abs(env.first_landing_forward[0]), (env.m_max_z - c["h_min"]) / (c["h_max"] - c["h_min"])
+            assert len(env.apex_heights) == 1 and info["terms"]["r_d"] == pytest.approx(
+                c["a_d"] * math.exp(-c["b_d"] * d) * h_n)
+            paid.append(env.t)
 
-    info = go1_env.run_episode(env, make(env), seed=0, on_step=check)[1]
+    info = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=0, on_step=check)[1]
     env.close()
-    assert info["metrics"]["jumps"] >= 1 and len(paid) > 10 and max(paid) > 0.0
-    assert max(moved) - min(moved) > 1e-3  # the trunk moved after the touchdown; r_d did not change
+    assert info["metrics"]["jumps"] >= 1 and len(paid) == 1 and paid[0] < env.max_steps - 10
 
 
 def test_env_pays_the_changed_stage1_reward(monkeypatch):
     # The same jump (the committed stage-1 forward jump, no noise) under the table's constants and
     # under h_f = 0.6, d_f = 2.0 (a student's edit of rewards.py): the motion is the same, and each
     # end reward is Eq. (7) plus the bonus with its own constants
-    import evaluate
-    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
+    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
     paid, motion, table = {}, {}, rewards.STAGE1["jump_forward"]
     for reward in ("", "h_max=0.6,d_max=2.0"):
         c = table if not reward else dict(table, h_max=0.6, d_max=2.0)
         monkeypatch.setitem(rewards.STAGE1, "jump_forward", c)
         env = Go1Env("jump_forward", springs=springs, obs_noise=False)
-        total, info = go1_env.run_episode(env, make(env), seed=0)[:2]
+        total, info = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=0)[:2]
         h_n, d_n = rewards.normalise(env.m_max_z - env.z0, c["h_max"]), rewards.normalise(env.m_max_forward, c["d_max"])
         early = info["reason"] != "time limit"
         expected = rewards.r_end_jf(h_n, env.m_max_abs_pitch, d_n, c) + rewards.r_bonus_jf(h_n, d_n, early, c)
@@ -1300,7 +1303,7 @@ def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_u
     c = dict(rewards.STAGE2["jump_in_place"], h_min=0.2)
     monkeypatch.setitem(rewards.STAGE2, "jump_in_place", c)
     import evaluate  # the committed rigid stage-1 jump drives: one jump, then it stands
-    _, meta, make = evaluate.load_policy(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"))
+    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_in_place", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
                  h_until_landing=h_until_landing)
@@ -1317,7 +1320,7 @@ def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_u
             paid = 0.0 if h_until_landing else paid
         assert info["terms"]["r_h"] == pytest.approx(paid)
 
-    info = go1_env.run_episode(env, make(env), seed=0, on_step=check)[1]
+    info = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=0, on_step=check)[1]
     env.close()
     assert info["metrics"]["jumps"] >= 1 and len(after) > 10
     assert max(before) > 0.0 and max(after) > 0.0  # the test saw r_h paid both before and after
@@ -1430,7 +1433,7 @@ def test_ppo_non_finite_learning_stops_and_keeps_checkpoint(tmp_path):
                      "--run-dir", str(run))
     assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
-    assert not (run / "policy.pt").exists() and not (run / "checkpoint.pt").exists()
+    assert not (run / "policy.npz").exists() and not (run / "checkpoint.pt").exists()
 
 
 def test_worker_pool_results_in_job_order_and_the_shortest_enough_prefix():
@@ -1499,10 +1502,8 @@ def _same_stage2_files(a, b):
     rows = [[{k: v for k, v in r.items() if k not in skip} for r in csv.DictReader(open(d / "progress.csv"))]
             for d in (a, b)]
     assert rows[0] == rows[1]
-    pa, pb = (torch.load(d / "policy.pt", weights_only=True) for d in (a, b))
-    for k in ("log_std", "obs_mean", "obs_std"):
-        assert torch.equal(pa[k], pb[k]), k
-    assert all(torch.equal(pa["actor"][k], pb["actor"][k]) for k in pa["actor"])
+    pa, pb = (go1_env.load_policy(str(d / "policy.npz"))[0] for d in (a, b))
+    assert sorted(pa) == sorted(pb) and all(np.array_equal(pa[k], pb[k]) for k in pa)
     return rows[0]
 
 
@@ -1628,7 +1629,7 @@ def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path
     monkeypatch.undo()
     if learner == "ars":
         assert int(np.load(run / name)["c0_iteration"]) == 1
-        assert go1_env.load_stage1(str(run / "policy.npz"))[0]["W"].shape == (6, OBS_DIM)
+        assert go1_env.load_policy(str(run / "policy.npz"))[0]["W"].shape == (6, OBS_DIM)
         ars.main(_cli("ars.py", argv + ["--resume"]))  # space freed: the run continues
         assert int(np.load(run / name)["c0_iteration"]) >= 3
     elif learner == "ppo":
@@ -1646,7 +1647,7 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     path = os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz")
     committed = json.load(open(os.path.join(HERE, "results/per_line/jump_in_place_springs/eval_stage1.json")))["episodes"][0]
 
-    trained = go1_env.load_stage1(path)[1]["config"]["spring_params"]
+    trained = go1_env.load_policy(path)[1]["config"]["spring_params"]
     other = trained["k_calf"] + 15.0
 
     @dataclasses.dataclass
@@ -1662,15 +1663,13 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     assert rep["episodes"][0]["max_height"] != committed["max_height"] and rep["spring_params"]["k_calf"] == other
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and f"k_calf={other:g} (trained with {trained['k_calf']:g})" in err[0]
-    # a file from before the springs were recorded: springs.py's defaults now, with a note
-    params, meta = go1_env.load_stage1(path)
+    # a springs file that does not record its springs is refused, not run on springs.py's defaults
+    params, meta = go1_env.load_policy(path)
     del meta["config"]["spring_params"]
     old = str(tmp_path / "old.npz")
-    go1_env.save_stage1(old, params, meta["task"], meta["robot"], meta["config"])
-    rep = evaluate.evaluate(old, episodes=1, seed=1000)
-    assert rep["spring_params"]["k_calf"] == other
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "does not record its springs" in err[0]
+    go1_env.save_policy(old, params, 1, meta["task"], meta["robot"], meta["config"])
+    with pytest.raises(go1_env.PolicyFileError, match="does not record its springs"):
+        evaluate.evaluate(old, episodes=1, seed=1000)
     # the rigid robot has no springs to set
     with pytest.raises(ValueError, match="are for the springs robot"):
         evaluate.evaluate(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"), 1, springs={"k_calf": 30.0})
@@ -1696,11 +1695,10 @@ def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
         _kill_when(chain(tmp_path / "cut"), point, timeout=300)
     assert chain(tmp_path / "cut").wait(timeout=300) == 0
     a, b = (tmp_path / run / "results" / "jump_in_place_springs" / "seed1" for run in ("whole", "cut"))
-    pa, pb = go1_env.load_stage1(str(a / "stage1.npz"))[0], go1_env.load_stage1(str(b / "stage1.npz"))[0]
+    pa, pb = go1_env.load_policy(str(a / "stage1.npz"))[0], go1_env.load_policy(str(b / "stage1.npz"))[0]
     assert all(np.array_equal(pa[k], pb[k]) for k in ("W", "b", "obs_mean", "obs_std"))
-    ta, tb = (torch.load(d / "stage2.pt", weights_only=True) for d in (a, b))
-    assert all(torch.equal(ta[k], tb[k]) for k in ("log_std", "obs_mean", "obs_std"))
-    assert all(torch.equal(ta["actor"][k], tb["actor"][k]) for k in ta["actor"])
+    ta, tb = (go1_env.load_policy(str(d / "stage2.npz"))[0] for d in (a, b))
+    assert sorted(ta) == sorted(tb) and all(np.array_equal(ta[k], tb[k]) for k in ta)
     for f in ("stage1_progress.csv", "stage2_progress.csv"):
         rows = [[{k: v for k, v in r.items() if k not in ("wall_time", "learn_frac")} for r in csv.DictReader(open(d / f))]
                 for d in (a, b)]
@@ -1729,7 +1727,7 @@ def test_ars_restarts_continue_the_best_scored_search(tmp_path):
                    and r["select_return"]) for c in range(3)}
     continued = {c for c, restarting in phase if not restarting}
     assert continued == {max(range(3), key=lambda c: (best[c], -c))}  # then only the best-scored one
-    meta = go1_env.load_stage1(str(run / "policy.npz"))[1]["config"]
+    meta = go1_env.load_policy(str(run / "policy.npz"))[1]["config"]
     assert meta["selected_score"] == pytest.approx(max(float(r["select_return"]) for r in rows if r["select_return"]))
 
 
