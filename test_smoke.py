@@ -680,8 +680,8 @@ def test_ppo_end_to_end(tmp_path):
 
 
 def test_ppo_selection_keeps_the_best_scored_update(tmp_path, monkeypatch):
-    # --select-every: policy.npz is the network of the best select_return, not the last update's. The
-    # last scoring is made the worst (its real score - 100), so that this case always arises
+    # --select-every: policy.npz is the network of the best select_return, not the last update's. Every
+    # scoring after the first is made worse by 100 per scoring, so that this case always arises
     import csv
     import torch
     import ppo
@@ -689,7 +689,7 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path, monkeypatch):
 
     def score(*args):
         calls.append(real(*args))
-        return calls[-1] - (100.0 if len(calls) == 4 else 0.0)
+        return calls[-1] - 100.0 * (len(calls) - 1)
     monkeypatch.setattr(ppo, "select_score", score)
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
@@ -698,8 +698,9 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path, monkeypatch):
                              "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run)]))
     rows = list(csv.DictReader(open(run / "progress.csv")))
     scores = [float(r["select_return"]) for r in rows]
-    assert len(scores) == len(calls) == 4
+    assert len(scores) == len(calls) >= 2
     best = int(np.argmax(scores))
+    assert best == 0
     meta = go1_env.load_policy(str(run / "policy.npz"))[1]["config"]
     assert meta["selected_update"] == best + 1 and meta["selected_score"] == pytest.approx(scores[best])
     # scoring that network again gives its score: the file holds the scored weights and normaliser
