@@ -28,7 +28,6 @@ import copy
 import functools
 import io
 import itertools
-import json
 import math
 import os
 import time

@@ -4,9 +4,9 @@
 
 RESULTS.md has the paper's Table I beside the median and [min, max] over training seeds, each seed's
 figures (mean +- std over its evaluation episodes), the springs-over-rigid gain per seed, the
-randomised robots (Fig. 7) and the targets checked over seeds. figures/ gets learning curves (one
-line per seed), trunk trajectories (paper Fig. 5) and the pronk's limit cycle (Fig. 6), all from
-the evaluation and progress files.
+targets checked over seeds, the randomised robots (Fig. 7) and the training budgets. figures/ gets
+learning curves (one line per seed), trunk trajectories (paper Fig. 5) and the pronk's limit cycle
+(Fig. 6), all from the evaluation and progress files.
 """
 import argparse
 import csv
@@ -74,6 +74,14 @@ def better_stage(seed_dir):
     return best
 
 
+def pronk_stats(episodes):
+    """Means over episodes of each episode's travel per jump and apex spread of jumps 3+ (None where
+    no episode has them)."""
+    travel = [e["distance"] / len(e["jump_distances"]) for e in episodes if e.get("jump_distances")]
+    spread = [float(np.std(e["apex_heights"][2:])) for e in episodes if len(e.get("apex_heights") or []) >= 4]
+    return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex_spread", spread))}
+
+
 def per_seed(data, name, stage, key, rand=False):
     """-> {seed: mean of `key` over that seed's evaluation episodes} for the seeds evaluated."""
     out = {}
@@ -87,39 +95,18 @@ def per_seed(data, name, stage, key, rand=False):
     return out
 
 
-def pronk_stats(episodes):
-    """Means over episodes of each episode's flight distance, travel per jump and apex spread of
-    jumps 3+ (None where no episode has them)."""
-    flight, travel, spread = [], [], []
-    for e in episodes:
-        d, apex = e.get("jump_distances") or [], e.get("apex_heights") or []
-        if d:
-            flight.append(sum(d) / len(d))
-            travel.append(e["distance"] / len(d))
-        if len(apex) >= 4:
-            spread.append(float(np.std(apex[2:])))
-    return {k: float(np.mean(v)) if v else None for k, v in
-            (("flight_distance", flight), ("travel", travel), ("apex_spread", spread))}
-
-
 def spread(values, shown=lambda v: f"{v:.3f}"):
     """'median [min, max]' over seeds, or '-'."""
     v = sorted(values)
-    if not v:
-        return "-"
-    return shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
-
-
-def ratio_of_medians(pairs):
-    a, b = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
-    return a / b - 1 if b > 0 else None
+    return "-" if not v else shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
 
 
 def acceptance(data):
     """The targets, checked over training seeds 1-3: rows (what, target, measured, met), met None
     where a seed's files are missing."""
     rows = []
-    metres, percent, rate = (lambda v: f"{v:.3f} m"), (lambda v: f"{v:+.1%}"), (lambda v: f"{v:.0%}")
+    metres, rate = (lambda v: f"{v:.3f} m"), (lambda v: f"{v:.0%}")
+    median, worst, largest = (lambda v: float(np.median(v))), min, max
 
     def check(what, target, values, ok, shown, combine):
         """values {seed: v}: the row checks combine(values) with ok; unchecked unless seeds 1-3 are there."""
@@ -128,11 +115,12 @@ def acceptance(data):
         shown_value = "-" if value is None else shown(value) + ("" if len(have) == 3 else f" ({len(have)} of 3 seeds)")
         rows.append((what, target, shown_value, None if len(have) < 3 else bool(ok(value))))
 
-    median, worst, largest = (lambda v: float(np.median(v))), min, max
-    for task, key, floors, gain in (("jump_in_place", "max_height", (1.15, 1.00), 0.10),
-                                    ("jump_forward", "distance", (1.20, 1.00), 0.15)):
-        word = key.replace("_", " ")
-        med = {}
+    def gain(pairs):  # springs over rigid, the ratio of the medians over seeds
+        a, b = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
+        return a / b - 1 if b > 0 else None
+    for task, key, floors, least in (("jump_in_place", "max_height", (1.15, 1.00), 0.10),
+                                     ("jump_forward", "distance", (1.20, 1.00), 0.15)):
+        word, med = key.replace("_", " "), {}
         for robot, floor in zip(("springs", "rigid"), floors):
             name = f"{task}_{robot}"
             two, one = per_seed(data, name, "stage2", key), per_seed(data, name, "stage1", key)
@@ -143,15 +131,15 @@ def acceptance(data):
                   lambda v, f=floor: v >= 0.9 * f, metres, worst)
             check(f"{name}, stage 2 success: worst seed", ">= 90 %", per_seed(data, name, "stage2", "success"),
                   lambda v: v >= 0.9, rate, worst)
-            gained = {s: two[s] - one[s] for s in two if s in one}
-            check(f"{name}: stage 2 beats stage 1 on every seed ({word})", "> 0", gained, lambda v: v > 0,
+            check(f"{name}: stage 2 beats stage 1 on every seed ({word})", "> 0",
+                  {s: two[s] - one[s] for s in two if s in one}, lambda v: v > 0,
                   lambda v: f"{v:+.3f} m (the smallest gain)", worst)
             if task == "jump_in_place":
                 drift = {s: abs(v) for s, v in per_seed(data, name, "stage2", "distance").items()}
                 check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres, largest)
         both = {s: (med["springs"][s], med["rigid"][s]) for s in med["springs"] if s in med["rigid"]}
-        check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{gain:.0%}", both,
-              lambda v, g=gain: v is not None and v >= g, lambda v: "-" if v is None else percent(v), ratio_of_medians)
+        check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{least:.0%}", both,
+              lambda v, g=least: v is not None and v >= g, lambda v: "-" if v is None else f"{v:+.1%}", gain)
     for key, what, target, ok, shown, combine in (
             ("jumps", "jumps in 6 s", ">= 5", lambda v: v >= 5, lambda v: f"{v:.1f}", worst),
             ("travel", "travel per jump", ">= 0.25 m", lambda v: v >= 0.25, metres, worst),
@@ -166,9 +154,8 @@ def acceptance(data):
         r = per_seed(data, f"{task}_springs_rand", "stage2", "success", rand=True).get(1)
         nominal = per_seed(data, f"{task}_springs", "stage2", "success", rand=True).get(1)
         shown = "-" if r is None else f"{r:.0%}" + ("" if nominal is None else f" (ARS+DRL {nominal:.0%})")
-        met = None if None in (r, nominal) else r >= floor and r > nominal
         rows.append((f"{task}, seed 1, randomised robots: ARS+DRL-r success", f">= {floor:.0%}, above ARS+DRL",
-                     shown, met))
+                     shown, None if None in (r, nominal) else r >= floor and r > nominal))
     return rows
 
 
@@ -189,32 +176,29 @@ def results_md(data):
              "and [min, max] of the seeds' episode means. Paper: Table I, ARS+DRL.", "",
              "| motion | stage | seeds | max height [m] | distance [m] | landing force [N] | success | "
              "paper height | paper distance |", "|---|---|---|---|---|---|---|---|---|"]
+    each = []
     for name, seeds in data.items():
         for stage in ("stage1", "stage2"):
             reps = [e[stage] for e in seeds.values() if e[stage]]
-            if not reps:
-                continue
-            paper = PAPER.get((reps[0]["task"], reps[0]["robot"]), {})
-            cols = [spread([r["summary"][k]["mean"] for r in reps], shown) for k, shown in
-                    (("max_height", "{:.3f}".format), ("distance", "{:.3f}".format),
-                     ("landing_force", "{:.0f}".format), ("success", "{:.0%}".format))]
-            cols += [f"{paper[k][0]:.3f}" if k in paper else "-" for k in ("max_height", "distance")]
-            lines.append(f"| {name} | {stage[-1]} | {len(reps)} | {' | '.join(cols)} |")
+            if reps:
+                paper = PAPER.get((reps[0]["task"], reps[0]["robot"]), {})
+                cols = [spread([r["summary"][k]["mean"] for r in reps], f.format) for k, f in
+                        (("max_height", "{:.3f}"), ("distance", "{:.3f}"), ("landing_force", "{:.0f}"), ("success", "{:.0%}"))]
+                cols += [f"{paper[k][0]:.3f}" if k in paper else "-" for k in ("max_height", "distance")]
+                lines.append(f"| {name} | {stage[-1]} | {len(reps)} | {' | '.join(cols)} |")
+        for seed, entry in seeds.items():
+            for stage in ("stage1", "stage2"):
+                if entry[stage]:
+                    s, p = entry[stage]["summary"], pronk_stats(entry[stage]["episodes"])
+                    extra = [f"{p[k]:.3f}" if p[k] is not None and name.startswith(("pronk", "backflip")) else "-"
+                             for k in ("travel", "apex_spread")]
+                    each.append(f"| {name} | {seed} | {stage[-1]} | {cell(s['max_height'])} | {cell(s['distance'])} "
+                                f"| {cell(s['landing_force'], 0)} | {s['jumps']['mean']:.1f} | {' | '.join(extra)} "
+                                f"| {s['success']['mean']:.0%} |")
     lines += ["", "Each seed (mean ± std over its evaluation episodes; for the pronk and the back-flip also the "
               "travel per jump and the apex spread of jumps 3+):", "",
               "| motion | seed | stage | max height [m] | distance [m] | landing force [N] | jumps | "
-              "travel per jump [m] | apex spread [m] | success |", "|---|---|---|---|---|---|---|---|---|---|"]
-    for name, seeds in data.items():
-        for seed, entry in seeds.items():
-            for stage in ("stage1", "stage2"):
-                rep = entry[stage]
-                if rep:
-                    s, p = rep["summary"], pronk_stats(rep["episodes"])
-                    extra = [f"{p[k]:.3f}" if p[k] is not None and name.startswith(("pronk", "backflip")) else "-"
-                             for k in ("travel", "apex_spread")]
-                    lines.append(f"| {name} | {seed} | {stage[-1]} | {cell(s['max_height'])} | {cell(s['distance'])} "
-                                 f"| {cell(s['landing_force'], 0)} | {s['jumps']['mean']:.1f} | {' | '.join(extra)} "
-                                 f"| {s['success']['mean']:.0%} |")
+              "travel per jump [m] | apex spread [m] | success |", "|---|---|---|---|---|---|---|---|---|---|", *each]
     lines += ["", "Springs over rigid, stage 2, seed by seed:", "", "| task | seed | springs [m] | rigid [m] | gain |",
               "|---|---|---|---|---|"]
     for task, key in (("jump_in_place", "max_height"), ("jump_forward", "distance")):
@@ -234,59 +218,28 @@ def results_md(data):
     return "\n".join(lines) + "\n"
 
 
-RAND_ROWS = (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),
-             ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2"))
-
-
-def randomised(data, seed=1):
-    """-> {task: [(label, evaluation)]}: the paper's Fig. 7 policies of one training seed on randomised robots."""
-    out = {}
+def randomised_md(data, seed=1):
+    """The paper's Fig. 7 policies of one training seed on randomised robots."""
+    lines = []
     for task in ("jump_in_place", "jump_forward"):
-        rows = []
-        for label, suffix, key in RAND_ROWS:
-            entry = (data.get(f"{task}_springs{suffix}") or {}).get(seed)
-            rep = entry[key] if entry else None
+        for label, suffix, key in (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),
+                                   ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2")):
+            rep = ((data.get(f"{task}_springs{suffix}") or {}).get(seed) or {}).get(key)
             if rep:
-                rows.append((label, rep))
-        if rows:
-            out[task] = rows
-    return out
-
-
-def randomised_md(data):
-    table = randomised(data)
-    if not table:
-        return []
-    lines = ["", "Randomised robots (paper Table II ranges, a new robot every episode, 50 episodes on seeds "
-             "5000-5049; Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal robot, ARS-r and "
-             "ARS+DRL-r on randomised ones.", "",
-             "| motion | policy | success | max height [m] | distance [m] |", "|---|---|---|---|---|"]
-    for task, rows in table.items():
-        for label, rep in rows:
-            s = rep["summary"]
-            lines.append(f"| {task} | {label} | {s['success']['mean']:.0%} | {s['max_height']['mean']:.3f} | "
-                         f"{s['distance']['mean']:.3f} |")
-    return lines
+                s = rep["summary"]
+                lines.append(f"| {task} | {label} | {s['success']['mean']:.0%} | {s['max_height']['mean']:.3f} | "
+                             f"{s['distance']['mean']:.3f} |")
+    return lines and ["", "Randomised robots (paper Table II ranges, a new robot every episode, 50 episodes on seeds "
+                      f"5000-5049; Fig. 7), training seed {seed}: ARS and ARS+DRL were trained on the nominal robot, "
+                      "ARS-r and ARS+DRL-r on randomised ones.", "",
+                      "| motion | policy | success | max height [m] | distance [m] |", "|---|---|---|---|---|", *lines]
 
 
 def save_figure(fig, fig_dir, name):
     path = os.path.join(fig_dir, name)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig.savefig(path, dpi=90, bbox_inches="tight")
     plt.close(fig)
     return path
-
-
-def plot_randomised(data, fig_dir):
-    table = randomised(data)
-    if not table:
-        return []
-    fig, axes = plt.subplots(1, len(table), figsize=(4.5 * len(table), 3.2), squeeze=False)
-    for ax, (task, rows) in zip(axes[0], table.items()):
-        ax.bar([label for label, _ in rows], [rep["summary"]["success"]["mean"] for _, rep in rows], color="tab:green")
-        ax.set(title=f"{task.replace('_', ' ')}: success on randomised robots", ylim=(0, 1))
-        ax.tick_params(axis="x", labelsize=7)
-    return [save_figure(fig, fig_dir, "randomisation.png")]
 
 
 def plot_learning_curves(data, fig_dir):
@@ -337,16 +290,12 @@ def plot_pronk_cycle(data, fig_dir):
     if not rep:
         return []
     traj = np.array(rep["episodes"][0]["trajectory"])
-    t = traj[:, 0]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
     for ax, y, label in ((axes[0], traj[:, 2], "height z [m]"), (axes[1], traj[:, 3], "pitch [rad]")):
-        sc = ax.scatter(y, np.gradient(y, t), c=t, s=3, cmap="viridis")
+        sc = ax.scatter(y, np.gradient(y, traj[:, 0]), c=traj[:, 0], s=3, cmap="viridis")
         ax.set(xlabel=label, ylabel="rate", title=f"pronk, stage {rep['stage']}, first seed: {label.split()[0]}")
     fig.colorbar(sc, ax=axes, label="t [s]")
-    path = os.path.join(fig_dir, "pronk_limit_cycle.png")
-    fig.savefig(path, dpi=90, bbox_inches="tight")
-    plt.close(fig)
-    return [path]
+    return [save_figure(fig, fig_dir, "pronk_limit_cycle.png")]
 
 
 def main(argv=None):
@@ -355,20 +304,16 @@ def main(argv=None):
     parser.add_argument("--better-stage", action="store_true",
                         help="print the policy file of RESULTS_DIR (one seed's folder) that succeeds more often")
     args = parser.parse_args(argv)
-    if not os.path.isdir(args.results_dir):
-        print(f"report.py: error: {args.results_dir} is not a folder", file=sys.stderr)
+    data = collect(args.results_dir) if os.path.isdir(args.results_dir) and not args.better_stage else None
+    if not os.path.isdir(args.results_dir) or data == {}:
+        what = "is not a folder" if data is None else "has no results (*/seed*/eval_stage*.json)"
+        print(f"report.py: error: {args.results_dir} {what}", file=sys.stderr)
         sys.exit(2)
     if args.better_stage:
-        print(better_stage(args.results_dir))
-        return
-    data = collect(args.results_dir)
-    if not data:
-        print(f"report.py: error: no results (*/seed*/eval_stage*.json) in {args.results_dir}", file=sys.stderr)
-        sys.exit(2)
+        return print(better_stage(args.results_dir))
     fig_dir = os.path.join(args.results_dir, "figures")
     os.makedirs(fig_dir, exist_ok=True)
     figs = plot_learning_curves(data, fig_dir) + plot_trajectories(data, fig_dir) + plot_pronk_cycle(data, fig_dir)
-    figs += plot_randomised(data, fig_dir)
     figs += sorted(glob.glob(os.path.join(fig_dir, "*.gif"))) + sorted(glob.glob(os.path.join(fig_dir, "*_strip.png")))
     md = results_md(data) + "\n## Figures\n\n" + "\n".join(
         f"![{os.path.basename(p)}](figures/{os.path.basename(p)})" for p in figs) + "\n"

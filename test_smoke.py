@@ -718,7 +718,6 @@ def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
     # and policy.npz stays that clone (selected_update 0) unless a fine-tuned network scores higher
     import csv
     import re
-    import ppo
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
     out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "256",
@@ -742,7 +741,6 @@ def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
 def test_ppo_freeze_norm_keeps_the_clones_normaliser(tmp_path, freeze):
     # --freeze-norm: after the cloning, fine-tuning's rollouts no longer move the normaliser
     import torch
-    import ppo
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
     out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "512",
@@ -819,7 +817,7 @@ def test_run_all_smoke(tmp_path):
         assert (res / name / "seed1" / "eval_stage2_rand.json").is_file()
     assert (res / "backflip_rigid" / "seed1" / "eval_stage1.json").is_file()
     assert not (res / "backflip_rigid" / "seed1" / "stage2.npz").exists()
-    for fig in ("trajectory_jump_forward.png", "pronk_limit_cycle.png", "randomisation.png"):
+    for fig in ("trajectory_jump_forward.png", "pronk_limit_cycle.png"):
         assert (res / "figures" / fig).is_file(), fig
     md = (res / "RESULTS.md").read_text()
     assert "| jump_forward: springs over rigid, medians of stage 2 distance | >= +15% |" in md
@@ -1303,7 +1301,7 @@ def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_u
     # h_min 0.2 here, so that the standing robot after the landing would be paid without the flag
     c = dict(rewards.STAGE2["jump_in_place"], h_min=0.2)
     monkeypatch.setitem(rewards.STAGE2, "jump_in_place", c)
-    import evaluate  # the committed rigid stage-1 jump drives: one jump, then it stands
+    # the committed rigid stage-1 jump drives: one jump, then it stands
     arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_in_place", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
@@ -1498,7 +1496,6 @@ def _kill_when(proc, condition, timeout=120):
 
 def _same_stage2_files(a, b):
     import csv
-    import torch
     skip = ("wall_time", "learn_frac")
     rows = [[{k: v for k, v in r.items() if k not in skip} for r in csv.DictReader(open(d / "progress.csv"))]
             for d in (a, b)]
@@ -1680,7 +1677,6 @@ def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
     # run_all.sh started again with the same RUN continues every unfinished run: killed in stage 1's
     # first iteration, right as its run ends, in stage 2's behaviour cloning and right as it ends
     import csv
-    import torch
     env = dict(os.environ, SMOKE="1", STAGES="stage1 stage2", MOTIONS="jump_in_place_springs")
 
     def chain(run):
