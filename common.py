@@ -57,7 +57,7 @@ def set_value(key, text, kind):
         return text.lower() in ("true", "1")
     try:
         value = kind(float(text) if kind is int else text)
-    except ValueError:
+    except (ValueError, OverflowError):  # not a number, or int("inf")
         value = None
     if value is None or (kind is int and value != float(text)):
         raise ValueError(f"--set {key} takes {'a whole number' if kind is int else 'a number'}, not {text!r}")

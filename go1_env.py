@@ -1,5 +1,6 @@
-"""The Go1 world: PyBullet simulation, observation, action, termination, episode metrics, and
-the stage-1 controller (linear policy + 3 Hz filter + behaviour selector) that stage 2 imitates.
+"""The Go1 world: PyBullet simulation, observation, action, termination, episode metrics, the
+stage-1 controller (linear policy + 3 Hz filter + behaviour selector) that stage 2 imitates, stage
+2's network as a controller, and the policy files of both stages.
 
 numpy + pybullet only. One PyBullet client per Go1Env, DIRECT unless render=True.
 
@@ -227,7 +228,6 @@ class Go1Env:
         self.reward_c = (rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2).get(task)  # the task's constants
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
-        self.act_dim = ACT_DIM
         self.max_steps = int(round(time_limit / POLICY_DT))
         self.randomize = bool(randomize)
         self.rng = np.random.default_rng(seed)
@@ -382,8 +382,8 @@ class Go1Env:
         self.p.restoreState(self._state_id)
         self.t = 0
         pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
-        self.x0, self.y0, self.z0 = pos
-        self.x, self.y, self.z = pos
+        self.x0, _, self.z0 = pos
+        self.x, _, self.z = pos
         self.orn = orn
         self.pitch = pitch_from_quaternion(*orn)
         self.pitch_unwrapped = self.pitch
@@ -432,7 +432,7 @@ class Go1Env:
     def _track(self, t_phys):
         """Episode metrics at 1 kHz."""
         pos, orn = self._base_pose()
-        x, y, z = pos
+        x, _, z = pos
         self.pitch = pitch_from_quaternion(*orn)
         self.pitch_unwrapped = unwrap(self.pitch_unwrapped, self.pitch)
         self.orn = orn
@@ -467,7 +467,7 @@ class Go1Env:
                         self.first_landing_forward = (x - self.x0, self.m_max_forward)
                     self.apex_heights.append(self.flight_apex)
                     self.jump_distances.append(x - self.flight_start_x)
-        self.x, self.y, self.z = x, y, z
+        self.x, self.z = x, z
 
     def step(self, action, landing=False):
         """Advance one policy step (10 physics steps).
@@ -548,16 +548,12 @@ class Go1Env:
             else:  # one jump: b latches at take-off (the selector's flight guard) to the end
                 self.took_off = self.took_off or (airborne and vel[2] > FLIGHT_MIN_HDOT)
                 obs[OBS_FLIGHT] = float(self.took_off)
-        self._vz = vel[2]
         return obs
 
     def _info(self):
-        pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
-        lin = self.p.getBaseVelocity(self.robot_id)[0]
-        return {"pos": pos, "vel": lin, "pitch": self.pitch, "pitch_unwrapped": self.pitch_unwrapped,
-                "pitch0": self.pitch0,
-                "contact_force": float(sum(self.foot_forces)), "foot_forces": list(self.foot_forces),
-                "feet_in_contact": int(self.n_contact), "flight": self.n_contact == 0, "t": self.t,
+        return {"pos": self.p.getBasePositionAndOrientation(self.robot_id)[0], "vel": self.p.getBaseVelocity(
+            self.robot_id)[0], "pitch": self.pitch, "pitch_unwrapped": self.pitch_unwrapped, "pitch0": self.pitch0,
+                "foot_forces": list(self.foot_forces), "feet_in_contact": int(self.n_contact), "t": self.t,
                 "randomization": self.rand}
 
     def _reward(self, done, early):
@@ -618,7 +614,7 @@ class Go1Env:
             pass
 
 
-# --- stage-1 controller (Sec. II-C): filter, behaviour selector, policy file -------------------
+# --- stage-1 controller (Sec. II-C): filter, behaviour selector --------------------------------
 BUTTER_B = np.array([0.0078202, 0.0156404, 0.0078202])  # 2nd-order Butterworth, 3 Hz at 100 Hz
 BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
 FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
@@ -714,6 +710,7 @@ class Stage1Controller:
         return self.home, self.task != "backflip"
 
 
+# --- stage 2's network as a controller ----------------------------------------------------------
 def mlp_forward(layers, x):
     """A [64, 64] tanh network's output (Sec. IV-A): layers [(W, b), ...], tanh between them."""
     for i, (W, b) in enumerate(layers):
@@ -762,15 +759,18 @@ def load_policy(path, task=None, robot=None, stage=None):
         with np.load(path, allow_pickle=False) as f:
             arrays = {k: f[k].astype(float) for k in f.files if k != "meta"}
             meta = json.loads(str(f["meta"]))
-        meta["stage"] = next(n for n, name in FORMATS.items() if meta["format"] == name)
-    except Exception as e:  # zip, npy or json damage, or another file: all mean the same to the user
-        raise PolicyFileError(f"{path} is not a readable policy file of this project ({type(e).__name__})") from None
+    except Exception as e:  # zip, npy or json damage, or another kind of file: all mean the same to the user
+        raise PolicyFileError(f"{path} is not a readable policy file ({type(e).__name__})") from None
+    meta["stage"] = {name: n for n, name in FORMATS.items()}.get(meta.get("format"))
+    need = {"obs_mean", "obs_std", *(("W", "b") if meta["stage"] == 1 else ("W0", "b0", "log_std"))}
+    if not meta["stage"] or not {"task", "robot", "config"} <= set(meta) or not need <= set(arrays):
+        raise PolicyFileError(f"{path} is not a policy file of this project (stage-1 and stage-2 files are .npz)")
+    if stage is not None and meta["stage"] != stage:
+        raise PolicyFileError(f"{path} is a stage-{meta['stage']} policy file, not a stage-{stage} one")
     if task is not None and meta["task"] != task:
         raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task} (--task {meta['task']})")
     if robot is not None and meta["robot"] != robot:
         raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} (--robot {meta['robot']})")
-    if stage is not None and meta["stage"] != stage:
-        raise PolicyFileError(f"{path} is a stage-{meta['stage']} policy file, not a stage-{stage} one")
     dim = OBS_DIM if meta["stage"] == 1 else OBS_DIM_FLIGHT
     if arrays["obs_mean"].shape != (dim,) or arrays["obs_std"].shape != (dim,):
         raise PolicyFileError(f"{path} has a normaliser for {arrays['obs_mean'].shape} observations, "

@@ -11,7 +11,8 @@ Normalisation (Eq. (4)):  h_n = clip(h_bar / h_max, 0, 1), d_n likewise. h_bar i
 start height in stage 1 and its largest absolute height in stage 2.
 
 Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. (5)-(7)).
-Stage 2 is dense: r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12)).
+Stage 2 is dense: r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12));
+here jump in place's r_d is paid once, at the first touchdown (see STAGE2).
 """
 import math
 

@@ -529,6 +529,7 @@ def test_ars_end_to_end_and_resume(tmp_path):
     (["--set", "n_directionz=2"], "KEY a recipe setting"),
     (["--set", "n_directions=two"], "takes a whole number"),
     (["--set", "n_directions=2.5"], "takes a whole number"),
+    (["--set", "n_top=inf"], "takes a whole number"),
     (["--set", "seed=3"], "seed is a flag of its own, --seed"),
     (["--set", "step_size"], "KEY=VALUE"),
     (["--set", "restarts=20"], "restarts x restart_frac = 20 x"),
@@ -1098,8 +1099,10 @@ def test_truncated_policy_files(tmp_path):
     out = run_script("evaluate.py", str(tmp_path / "cut2.npz"))
     assert out.returncode == 2 and "not a readable" in out.stderr and "Traceback" not in out.stderr
     np.savez(tmp_path / "other.npz", meta=np.array(json.dumps({"format": "something else"})), W=np.zeros(3))
-    out = run_script("evaluate.py", str(tmp_path / "other.npz"))
-    assert out.returncode == 2 and "not a readable policy file of this project" in out.stderr
+    np.savez(tmp_path / "bare.npz", meta=np.array(json.dumps({"format": "go1-stage2", "task": "pronk"})))
+    for name in ("other.npz", "bare.npz"):  # another format; the right one without its arrays
+        out = run_script("evaluate.py", str(tmp_path / name))
+        assert out.returncode == 2 and "not a policy file of this project" in out.stderr and "Traceback" not in out.stderr
 
 
 # --- pronk and back-flip rewards (Appendix B) ------------------------------------------------------
