@@ -103,7 +103,7 @@ HOME_Q = np.tile([0.0, math.pi / 4, -math.pi / 2], 4)  # (12,) homing pose [rad]
 TORQUE_LIMIT = np.tile([23.7, 23.7, 33.55], 4)  # (12,) motor torque clip [N m]: the authors' (the URDF's calf: 35.55)
 TORQUE_LIMIT_LIST = TORQUE_LIMIT.tolist()
 KP = {True: np.full(12, 75.0), False: np.tile([55.0, 60.0, 60.0], 4)}  # springs -> gains
-KD = {True: np.tile([0.8, 1.0, 1.0], 4), False: np.tile([0.8, 1.0, 1.0], 4)}
+KD = np.tile([0.8, 1.0, 1.0], 4)  # both robots
 KP_LANDING, KD_LANDING = 60.0, 1.5  # softer landing PD (Sec. II-C; tunable)
 
 # --- observation (Sec. III-A) ------------------------------------------------------------------
@@ -235,17 +235,14 @@ class Go1Env:
         self.spring_params = spring_params or SpringParams()
         self.springs = Springs(self.spring_params)
         self.rand = None
-        self.kp, self.kd = KP[self.springs_on].tolist(), KD[self.springs_on].tolist()
+        self.kp, self.kd = KP[self.springs_on].tolist(), KD.tolist()
         self.kp_land, self.kd_land = [KP_LANDING] * 12, [KD_LANDING] * 12
 
-        lo = np.array([HIP_RANGE[0], THIGH_RANGE[0], CALF_RANGE[self.springs_on][0],
-                       HIP_RANGE[0], THIGH_RANGE[0], CALF_RANGE[self.springs_on][0]])
-        hi = np.array([HIP_RANGE[1], THIGH_RANGE[1], CALF_RANGE[self.springs_on][1],
-                       HIP_RANGE[1], rear_thigh_high, CALF_RANGE[self.springs_on][1]])
-        self.act_low, self.act_high = lo, hi  # (6,) joint targets for a = -1 and a = +1
+        calf = CALF_RANGE[self.springs_on]  # (6,) joint targets for a = -1 and a = +1:
+        self.act_low = np.array([HIP_RANGE[0], THIGH_RANGE[0], calf[0]] * 2)
+        self.act_high = np.array([HIP_RANGE[1], THIGH_RANGE[1], calf[1], HIP_RANGE[1], rear_thigh_high, calf[1]])
         self.home_action = self.joints_to_action(HOME_Q)
 
-        self.render = render
         self.p = _Client(pybullet.GUI if render else pybullet.DIRECT)
         self._build_world()
 
@@ -381,37 +378,19 @@ class Go1Env:
             self._build_world(self.rand)  # a new robot: rebuild and settle it (about 25 ms)
         self.p.restoreState(self._state_id)
         self.t = 0
-        pos, orn = self.p.getBasePositionAndOrientation(self.robot_id)
-        self.x0, _, self.z0 = pos
-        self.x, _, self.z = pos
-        self.orn = orn
-        self.pitch = pitch_from_quaternion(*orn)
-        self.pitch_unwrapped = self.pitch
-        self.pitch0 = self.pitch
+        pos, self.orn = self.p.getBasePositionAndOrientation(self.robot_id)
+        (self.x0, _, self.z0), (self.x, _, self.z) = pos, pos
+        self.pitch = self.pitch_unwrapped = self.pitch0 = pitch_from_quaternion(*self.orn)
         states = self.p.getJointStates(self.robot_id, self.joint_ids)
-        self._q = np.array([s[0] for s in states])
-        self._qd = np.array([s[1] for s in states])
-        self._prev_tau6 = None
-        self.terminated = False
-        self._jumps_rewarded = 0
-        self._step_energy = 0.0
-        # episode trackers (1 kHz)
-        self.m_max_z = pos[2]
-        self.m_max_drift = 0.0
-        self.m_max_forward = 0.0
-        self.m_max_abs_pitch = 0.0  # largest |pitch - pitch0|, relative to the settled pitch
-        self.m_max_back_pitch = 0.0
-        self.m_landing_force = 0.0
-        self.in_flight = False
-        self.took_off = False  # the flight flag's latch (single jumps)
-        self.flight_start_t = 0.0
-        self.flight_start_x = 0.0
-        self.flight_apex = 0.0
-        self.first_distance = 0.0
+        self._q, self._qd = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        self._prev_tau6, self.terminated, self._jumps_rewarded, self._step_energy = None, False, 0, 0.0
+        # episode trackers (1 kHz); pitch relative to the settled pitch0
+        self.m_max_z, self.m_max_drift, self.m_max_forward, self.m_landing_force = pos[2], 0.0, 0.0, 0.0
+        self.m_max_abs_pitch = self.m_max_back_pitch = 0.0
+        self.in_flight = self.took_off = False  # took_off: the flight flag's latch (single jumps)
+        self.flight_start_t = self.flight_start_x = self.flight_apex = self.first_distance = 0.0
         self.first_landing_forward = None  # (x - x0, largest x - x0) when the first jump landed
-        self.apex_heights, self.jump_distances = [], []
-        self.bad_contact = None
-        self._step_force = 0.0
+        self.apex_heights, self.jump_distances, self.bad_contact, self._step_force = [], [], None, 0.0
         self._contacts()
         return self._observation(), self._info()
 
@@ -484,17 +463,13 @@ class Go1Env:
             q_ref, kp, kd = HOME_Q.tolist(), self.kp_land, self.kd_land
         else:
             q_ref, kp, kd = self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist(), self.kp, self.kd
-        energy = 0.0
-        t0 = self.t * POLICY_DT
+        energy, t0 = 0.0, self.t * POLICY_DT
         for i in range(ACTION_REPEAT):
             tau = self._physics_step(q_ref, kp, kd)
             self._track(t0 + (i + 1) * PHYSICS_DT)
             if self._track_energy:
                 energy += sum(abs(t * v) for t, v in zip(tau, self._qd)) * PHYSICS_DT  # [J]
-        self._step_energy = energy
-        self.t += 1
-        self._tau = tau
-
+        self._step_energy, self._tau, self.t = energy, tau, self.t + 1
         terminated, reason = self._termination()
         truncated = not terminated and self.t >= self.max_steps
         obs = self._observation()
@@ -503,14 +478,9 @@ class Go1Env:
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
         done = terminated or truncated
         reward, terms = self._reward(done, terminated)
-        info = self._info()
-        info["terms"] = terms
-        if terminated:
-            info["reason"] = reason
-        elif truncated:
-            info["reason"] = "time limit"
+        info = self._info() | {"terms": terms}
         if done:
-            info["metrics"] = self.episode_metrics(terminated)
+            info |= {"reason": reason if terminated else "time limit", "metrics": self.episode_metrics(terminated)}
         self.terminated = terminated
         return obs, reward, terminated, truncated, info
 
@@ -595,10 +565,8 @@ class Go1Env:
             terminated = self.terminated
         distance = (self.x - self.x0) if self.task_name == "pronk" else self.first_distance
         rotation = self.pitch_unwrapped - self.pitch0
-        return {"max_height": float(self.m_max_z), "distance": float(distance),
-                "landing_force": float(self.m_landing_force),
-                "rotation": float(rotation),
-                "jumps": len(self.apex_heights),
+        return {"max_height": float(self.m_max_z), "distance": float(distance), "landing_force": float(
+                self.m_landing_force), "rotation": float(rotation), "jumps": len(self.apex_heights),
                 "success": bool(not terminated and self.upright() > MIN_UPRIGHT
                                 and (self.task_name != "backflip" or -rotation >= BACKFLIP_MIN_ROTATION)
                                 and (self.task_name not in ("jump_in_place", "jump_forward")

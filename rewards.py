@@ -53,13 +53,10 @@ STAGE1.update({
     ),
 })
 
-# Back-flip, changed here from the authors' (measured, see NOTES.md): their b = 0.2 is paid to every
-# episode without early termination, so a flip that lands scores 2.0 and one that over-rotates onto
-# a knee 1.8: ARS and its selection hardly prefer landing (the flip found with it landed 85 %). The
-# paper calls b "a bonus if the episode ends successfully": here it is paid only when the flip lands
-# (go1_env's success: a full turn, upright, no early end), and b = 1.0 makes a landed flip worth 1.0
-# more than any failed one (the same seed and budget: 95 %). Paid to every episode without early
-# end, b = 1.0 made standing still (1.03) worth more than most flip attempts, and ARS stopped trying.
+# Back-flip, changed here from the authors' (measured, see NOTES.md): their b = 0.2, paid to every
+# episode without early termination, scores a flip onto a knee 1.8 against a landed one's 2.0 (85 %
+# landed). The paper's "bonus if the episode ends successfully": b = 1.0, paid only when the flip
+# lands (go1_env's success), 95 %. Paid to every episode, b = 1.0 made standing still worth the most.
 STAGE1["backflip"].update(b=1.0, b_landed_only=True)
 
 # --- Table IV: stage-2 (PPO) constants --------------------------------------------------------
@@ -83,35 +80,26 @@ STAGE2 = {
 }
 
 
-# Jump in place, changed here from Table IV (measured, see NOTES.md): with a_h 0.01 and h_min 0.29,
-# r_h pays the standing robot (0.328 m springs, 0.309 m rigid) every step, and over a 3 s episode
-# standing still earns 3.22 against 2.57 for the stage-1 jump of 0.87 m; PPO fine-tuning then
-# lowers the jump. h_min 0.45 clears the tallest stance the legs allow (about 0.39 m), which is
-# what the paper says h_min is for ("avoids rewarding it when not jumping at all"), and a_h 0.05
-# makes the stage-1 jump worth 1.3 more than standing (rigid 0.55). Table IV's values: a_h=0.01,
-# h_min=0.29.
+# Jump in place, changed here from Table IV (a_h 0.01, h_min 0.29; measured, see NOTES.md): those
+# pay the standing robot (0.33 m) every step, 3.22 per episode against 2.57 for a 0.87 m jump, and
+# fine-tuning lowered the jump. h_min 0.45 clears the tallest stance (about 0.39 m), as the paper
+# says h_min should, and a_h 0.05 makes the stage-1 jump worth 1.3 more than standing (rigid 0.55).
 STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 
-# Jump in place, changed here from Table IV (measured, see NOTES.md), for both robots: r_d is paid
-# once, at the first touchdown: a_d exp(-b_d d) h_n, d = |x - x0| then, h_n = clip((h_bar - h_min) /
-# (h_max - h_min), 0, 1) the jump's height over the floor of r_h. Table IV's r_d (a_d 6.5e-4, b_d 40,
-# at every step) paid 0.02-0.04 per episode and is flat past 0.1 m: the springs' seed-2 jump landed
-# +0.25 m ahead. Paid at every step from the touchdown on (a_d 0.005, b_d 5), it held seed 2 at +0.02 m
-# but seed 1 learnt to hop 7 cm at once and stand, paid for the rest of the episode.
+# Jump in place, changed here from Table IV (measured, see NOTES.md): r_d is paid once, at the first
+# touchdown, a_d exp(-b_d d) h_n with d = |x - x0| then and h_n the jump's height over h_min. Table
+# IV's (a_d 6.5e-4, b_d 40, every step) paid 0.02-0.04 per episode: seed 2 landed +0.25 m ahead. Paid
+# every step after the touchdown, it taught seed 1 to hop 7 cm at once and stand. Now: -0.00, -0.06 m.
 STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=0.5, b_d=5.0)
 
 # Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every
-# step, PPO fine-tuning learns to hop forward three to ten times, each hop short (first jump 0.33-
-# 0.56 m against stage 1's 0.86 m), because every hop adds to d. The task is one jump, so d (in r_d
-# and in the end bonus's d_bar) stops growing when the first jump lands: the travel held from then
-# on is the travel at that touchdown. Eq. (11) pays d = x - x0 to the end of the episode.
+# step to the end, fine-tuning learnt three to ten short hops (first jump 0.33-0.56 m against stage
+# 1's 0.86 m). The task is one jump: d (in r_d and d_bar) is held at its value at the first touchdown.
 STAGE2["jump_forward"].update(d_until_landing=True)
 
-# Jump forward, changed here from Table IV (measured, see NOTES.md), for both robots: r_h pays
-# a_h = 0.02 (not 6.5e-3) per step only for heights over h_min = 0.45 m (not 0.29 m, which pays the
-# standing robot at every step), and d_max = 2.0 m (not 1.3 m: the travel at touchdown that r_d
-# pays reached 1.27 m, so the cap bound). With Table IV's row the springs jump stayed at 1.008 m
-# with a 0.60 m apex; with this one, 1.284 m (rigid 1.027 m).
+# Jump forward, changed here from Table IV (measured, see NOTES.md): r_h pays a_h = 0.02 (not 6.5e-3)
+# only over h_min = 0.45 m (0.29 m pays standing), and d_max = 2.0 m (1.3 m bound the paid travel).
+# Table IV's row: the springs jump stayed at 1.008 m (apex 0.60 m); this one 1.284 m (rigid 1.027 m).
 STAGE2["jump_forward"].update(a_h=0.02, h_min=0.45, d_max=2.0)
 
 STAGE2.update({
