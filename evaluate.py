@@ -49,8 +49,8 @@ def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, spri
         if info.get("randomization"):
             eps[-1]["randomization"] = info["randomization"]
     env.close()
-    summary = {k: {"mean": float(np.mean([float(e[k]) for e in eps])), "std": float(np.std([float(e[k]) for e in eps]))}
-               for k in SUMMARY_METRICS}
+    values = {k: [float(e[k]) for e in eps] for k in SUMMARY_METRICS}
+    summary = {k: {"mean": float(np.mean(v)), "std": float(np.std(v))} for k, v in values.items()}
     return {"task": meta["task"], "robot": meta["robot"], "stage": meta["stage"], "policy": path, "seed": seed,
             "randomize": randomize, "spring_params": go1_env.robot_config(env.spring_params if env.springs_on else None),
             "episodes": eps, "summary": summary}

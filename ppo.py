@@ -218,9 +218,9 @@ class RolloutWorker:
         self.env.close()
 
     def critic_input(self, s, info):
-        env = self.env
-        return np.concatenate([s, [info["pos"][0] - env.x0, info["vel"][0], info["t"] / env.max_steps]]) \
-            if self.c["critic_privileged"] else s
+        if not self.c["critic_privileged"]:
+            return s
+        return np.concatenate([s, [info["pos"][0] - self.env.x0, info["vel"][0], info["t"] / self.env.max_steps]])
 
     def episode(self, job):
         """One episode. phase: imitation | finetune (the network acts), teacher (stage 1 acts: cloning
@@ -367,7 +367,8 @@ def learn(cfg, model, opt, parts, gamma, update):
 
 REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
 PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
-                   "max_height", "distance", "landing_force", "success", "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
+                   "max_height", "distance", "landing_force", "success", "episodes", "policy_std", "pg_loss", "v_loss",
+                   "learn_frac", "select_return"]
 
 
 def train(cfg):

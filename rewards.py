@@ -245,8 +245,10 @@ def r_c(f, c):
 def r_d_jip(d, h_bar, c):
     """Eq. (11), jump in place: g_d(d), stay where you started; 0 where d is None. With d_at_touchdown
     (changed here, see STAGE2) it is paid once, scaled by the jump's height over h_min."""
+    if d is None:
+        return 0.0
     h_n = normalise(h_bar - c["h_min"], c["h_max"] - c["h_min"]) if c.get("d_at_touchdown") else 1.0
-    return 0.0 if d is None else kernel(d, c["a_d"], c["b_d"]) * h_n
+    return kernel(d, c["a_d"], c["b_d"]) * h_n
 
 
 def r_d_jf(d, c):
