@@ -32,6 +32,7 @@ import numpy as np
 
 import common
 import go1_env
+import rewards
 from go1_env import ACT_DIM, OBS_DIM, Go1Env, Stage1Controller
 
 
@@ -204,7 +205,8 @@ def train(cfg):
     springs = go1_env.robot_springs(cfg.robot, vars(cfg))
     cfg = go1_env.with_springs(cfg, springs)
     run_dir = common.run_folder(cfg, 1)
-    config = common.run_config(cfg, run_dir=run_dir, stage=1, spring_params=go1_env.robot_config(springs))
+    config = common.run_config(cfg, run_dir=run_dir, stage=1, spring_params=go1_env.robot_config(springs),
+                               rewards=rewards.STAGE1[cfg.task])
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
     path = functools.partial(os.path.join, run_dir)
     # the recipe's restarts: short searches from their own seeds, then the best-scored one continued

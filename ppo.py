@@ -379,7 +379,8 @@ def train(cfg):
         print(f"note: {note}", flush=True)
     cfg = go1_env.with_springs(cfg, springs)
     run_dir = common.run_folder(cfg, 2)
-    config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(springs))
+    config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(springs),
+                               rewards=rewards.STAGE2[cfg.task])
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
     torch.manual_seed(cfg.seed)
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)

@@ -301,7 +301,7 @@ def test_open_loop_jump_heights():
     assert m_spring["jumps"] >= 1 and m_spring["landing_force"] > 200
 
 
-# --- rewards (paper Eqs. with Table IV / V values) -------------------------------------------------
+# --- rewards (the paper's Eqs. (3)-(17) with Tables III and IV) -----------------------------------------
 def test_kernels_and_normalise():
     assert rewards.kernel(-2.0, 0.5, 0.3) == pytest.approx(0.5 * math.exp(-0.6))
     assert rewards.gauss_kernel(0.15, 0.3, 0.0225) == pytest.approx(0.3 * math.exp(-1))
@@ -513,7 +513,8 @@ def test_ars_end_to_end_and_resume(tmp_path):
     assert len(rows) == 2  # iteration 1 of 4 episodes has at most 1200 steps: 1201 needs two
     params, meta = go1_env.load_policy(str(a / "policy.npz"), task="jump_in_place", robot="springs")
     assert params["W"].shape == (6, OBS_DIM) and meta["config"]["n_directions"] == 2
-    assert json.load(open(a / "config.json"))["task"] == "jump_in_place"
+    saved = json.load(open(a / "config.json"))  # with the reward constants it trained on
+    assert saved["task"] == "jump_in_place" and saved["rewards"] == rewards.STAGE1["jump_in_place"]
     # an existing run folder is not overwritten
     again = run_script(*_ars_args(a))
     assert again.returncode == 2 and "exists" in again.stderr and "Traceback" not in again.stderr
@@ -1536,7 +1537,8 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path,
     out = run_script(*flags, "--run-dir", str(cut), "--resume", "--lr", "1e-3")
     assert out.returncode == 2 and "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert "has lr=0.0002, not 0.001" in out.stderr
-    assert json.load(open(cut / "config.json"))["lr"] == 2e-4  # and the saved settings stay
+    saved = json.load(open(cut / "config.json"))  # the saved settings stay, reward constants included
+    assert saved["lr"] == 2e-4 and saved["rewards"] == rewards.STAGE2["jump_in_place"]
 
 
 def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path):
@@ -1773,7 +1775,7 @@ DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flig
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
     # every committed config of one task and stage agrees on every setting but the robot (its springs
-    # included), the seed and the file paths; the springs robot is springs.py's own in every run
+    # included), the seed and the file paths, the reward constants included; the springs robot is springs.py's own in every run
     import glob
     robot_keys = {"robot", "spring_params", "k_hip", "k_thigh", "k_calf", "spring_damping"}
     groups = {}
