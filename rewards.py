@@ -90,8 +90,9 @@ STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 # touchdown, a_d exp(-b_d d) h_n with d = |x - x0| then and h_n the jump's height over h_min. Table
 # IV's (a_d 6.5e-4, b_d 40, every step) paid 0.02-0.04 per episode: seed 2 landed +0.25 m ahead. Paid
 # every step after the touchdown, it taught seed 1 to hop 7 cm at once and stand. With a_d 0.5, b_d 5
-# the rigid seed 2 still landed +0.47 m ahead (the kernel is flat there); with these, +0.18 m.
-STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=1.0, b_d=2.0)
+# the rigid seed 2 still landed +0.47 m ahead (the kernel is flat there); a_d 1.0, b_d 2 left rigid
+# seed 1 at +0.30 m; a_d 3.0 held it to -0.01 m (springs +0.01 m, 1.29 m).
+STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=3.0, b_d=2.0)
 
 # Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every
 # step to the end, fine-tuning learnt three to ten short hops (first jump 0.33-0.56 m against stage
