@@ -1,44 +1,29 @@
-"""The Go1 world: PyBullet simulation, observation, action, termination, episode metrics, the
-stage-1 controller (linear policy + 3 Hz filter + behaviour selector) that stage 2 imitates, stage
-2's network as a controller, and the policy files of both stages.
+"""The Go1 world: PyBullet simulation, observation, action, termination, episode metrics, the stage-1 controller
+(linear policy, 3 Hz filter, behaviour selector) that stage 2 imitates, stage 2's network as a controller, and
+the policy files of both stages. numpy + pybullet only.
 
-numpy + pybullet only. One PyBullet client per Go1Env, DIRECT unless render=True.
-
-    env = Go1Env("jump_in_place", springs=True, obs_noise=True, seed=0)
+    env = Go1Env("jump_in_place", springs=True, obs_noise=True, seed=0)   # render=True: the PyBullet GUI
     obs, info = env.reset()
     obs, reward, terminated, truncated, info = env.step(action)   # action in [-1, 1]^6
+    python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
 
-Physics (not in the paper, which names only PyBullet): 1 kHz, 30 solver iterations, torque PD
-tau = clip(kp (q_ref - q) - kd qdot) + tau_spring, one action held for 10 physics steps (100 Hz).
-
-Observation (Sec. III-A), 15-D, 16-D with the flight flag:
-    [h, hdot, theta, q_bar (6), qdot_bar (6), (b)]
-h: trunk-origin height [m]; hdot: its vertical velocity [m/s]; theta: pitch [rad], the angle of
-the trunk x-axis in the world x-z plane, unwrapped over the episode (positive = nose down, so a
-back-flip turns it towards -2 pi); q_bar, qdot_bar: left/right average per joint in the order
-(front hip, thigh, calf, rear hip, thigh, calf), the left hip's sign flipped; b: the flight flag.
-For the single jumps b latches to 1 at take-off (all feet off, hdot > FLIGHT_MIN_HDOT, the
-selector's flight guard) and stays 1 to the end. Read as "airborne now", standing before the jump
-and after it would look the same, and a network that imitates stage 1 learnt to stand still
-(measured: it never took off). Pronk: b = airborne now.
-
-Action (Sec. III-B), 6-D [front hip, thigh, calf, rear hip, thigh, calf] in [-1, 1], mapped
-linearly to joint targets; the left legs copy the right ones with the hip negated.
+Observation (Sec. III-A), 15-D, 16-D with the flight flag: [h, hdot, theta, q_bar (6), qdot_bar (6), (b)]
+h: trunk-origin height [m]; hdot: its vertical velocity [m/s]; theta: pitch [rad], the angle of the trunk x-axis
+in the world x-z plane, unwrapped over the episode (positive = nose down, so a back-flip turns it towards -2 pi);
+q_bar, qdot_bar: left/right average per joint (front hip, thigh, calf, rear hip, thigh, calf), the left hip's
+sign flipped; b: the flight flag (pronk: airborne now; single jumps: 1 from take-off on, see _observation).
+Action (Sec. III-B), 6-D [front hip, thigh, calf, rear hip, thigh, calf] in [-1, 1], mapped linearly to joint
+targets; the left legs copy the right ones with the hip negated.
 
 Episode metrics, measured every physics step (1 kHz), returned in info["metrics"] at the end:
     max_height     largest absolute trunk-origin z [m] (paper Table I "height")
-    distance       forward trunk x travelled from the take-off of the first flight to its
-                   touchdown [m]; for the pronk the total forward travel of the episode
+    distance       forward trunk x from the first flight's take-off to its touchdown [m] (pronk: the whole episode's)
     landing_force  peak over the episode of total foot normal force / feet in contact [N] (f)
     rotation       total unwrapped pitch change [rad] (a back-flip gives about -2 pi)
-    jumps          number of flights with all four feet off the ground for >= 50 ms in which
-                   the trunk rose at least 2 cm (a fast crouch also lifts the feet)
-    success        no early termination and upright (trunk z . world z > 0.85) at the end;
-                   the two jumps also need at least one counted jump (standing still is no
-                   success); the back-flip a backward rotation of at least 2 pi - 0.35 rad
+    jumps          flights with all four feet off the ground for >= 50 ms in which the trunk rose >= 2 cm
+    success        no early termination and upright (trunk z . world z > 0.85) at the end; the two jumps also
+                   need a counted jump, the back-flip a backward rotation >= 2 pi - 0.35 rad
     apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
-
-    python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
 """
 import contextlib
 import ctypes
@@ -54,24 +39,20 @@ from types import SimpleNamespace
 import numpy as np
 
 
-_libc = ctypes.CDLL(None)
-
-
 @contextlib.contextmanager
 def _quiet_c_stdout():
     """PyBullet's C code prints a banner on import and on connect; keep the logs readable."""
     sys.stdout.flush()
     sys.stderr.flush()
-    saved = [os.dup(1), os.dup(2)]
-    null = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(null, 1)
-    os.dup2(null, 2)
+    saved, null = [os.dup(1), os.dup(2)], os.open(os.devnull, os.O_WRONLY)
+    for fd in (1, 2):
+        os.dup2(null, fd)
     try:
         yield
     finally:
-        _libc.fflush(None)  # C stdio buffers the banner: flush it into /dev/null, not later
-        os.dup2(saved[0], 1)
-        os.dup2(saved[1], 2)
+        ctypes.CDLL(None).fflush(None)  # C stdio buffers the banner: flush it into /dev/null, not later
+        for fd, old in zip((1, 2), saved):
+            os.dup2(old, fd)
         for fd in saved + [null]:
             os.close(fd)
 
@@ -86,7 +67,7 @@ from springs import SpringParams, Springs
 
 URDF_PATH = os.path.join(os.path.dirname(os.path.abspath(__file__)), "go1.urdf")
 
-# --- simulation constants (not in the paper) ----------------------------------------------------
+# --- simulation constants (not in the paper, which names only PyBullet) --------------------------
 PHYSICS_DT = 0.001  # [s]
 ACTION_REPEAT = 10  # physics steps per policy step -> 100 Hz policy
 POLICY_DT = PHYSICS_DT * ACTION_REPEAT  # [s]
@@ -100,20 +81,17 @@ LEGS = ("FR", "FL", "RR", "RL")
 JOINT_NAMES = tuple(f"{leg}_{j}_joint" for leg in LEGS for j in ("hip", "thigh", "calf"))
 FOOT_NAMES = tuple(f"{leg}_foot" for leg in LEGS)
 HOME_Q = np.tile([0.0, math.pi / 4, -math.pi / 2], 4)  # (12,) homing pose [rad]
-TORQUE_LIMIT = np.tile([23.7, 23.7, 33.55], 4)  # (12,) motor torque clip [N m]: the authors' (the URDF's calf: 35.55)
-TORQUE_LIMIT_LIST = TORQUE_LIMIT.tolist()
+TORQUE_LIMIT = [23.7, 23.7, 33.55] * 4  # (12,) motor torque clip [N m]: the authors' (the URDF's calf: 35.55)
 KP = {True: np.full(12, 75.0), False: np.tile([55.0, 60.0, 60.0], 4)}  # springs -> gains
 KD = np.tile([0.8, 1.0, 1.0], 4)  # both robots
 KP_LANDING, KD_LANDING = 60.0, 1.5  # softer landing PD (Sec. II-C; tunable)
 
 # --- observation (Sec. III-A) ------------------------------------------------------------------
 OBS_H, OBS_HDOT, OBS_THETA = 0, 1, 2
-OBS_Q = slice(3, 9)  # q_bar (6)
-OBS_QDOT = slice(9, 15)  # qdot_bar (6)
+OBS_Q, OBS_QDOT = slice(3, 9), slice(9, 15)  # q_bar (6), qdot_bar (6)
 OBS_FLIGHT = 15  # only with flight_flag
 OBS_DIM, OBS_DIM_FLIGHT = 15, 16
-OBS_NOISE_STD = np.array([0.0032, 0.04, 0.028]
-                         + [0.0002, 0.0013, 0.0025] * 2 + [0.06] * 6)  # (15,) white noise std
+OBS_NOISE_STD = np.array([0.0032, 0.04, 0.028] + [0.0002, 0.0013, 0.0025] * 2 + [0.06] * 6)  # (15,) white noise std
 
 # --- action (Sec. III-B) -----------------------------------------------------------------------
 # a = -1 and +1 map to these joint targets: the authors' ranges, narrower than the URDF's joint limits
@@ -128,10 +106,9 @@ MIN_HEIGHT = 0.10  # [m]
 MIN_UPRIGHT = 0.85  # trunk z-axis . world z
 MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
 BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a successful back-flip
-# not in the paper: a jump's trunk must also rise, because a fast crouch lifts all
-# four feet for more than 50 ms while the trunk falls, and would count (and set "distance")
+# not in the paper: a jump's trunk must also rise, because a fast crouch lifts all four feet for
+# more than 50 ms while the trunk falls, and would count (and set "distance")
 MIN_FLIGHT_RISE = 0.02  # [m]
-
 
 # --- domain randomisation (Table II; friction is not in it): (nominal, low, high) per quantity --
 RANDOMIZATION = {
@@ -147,18 +124,17 @@ PAYLOAD_BOX = 0.06  # [m] side of the payload cube (its inertia and its picture 
 
 
 def draw_randomization(rng, n_leg_links=16):
-    """One robot drawn from the ranges."""
+    """One robot drawn from the ranges: a scale per leg link, one value for each other quantity."""
     out = {}
-    for name, (nominal, lo, hi) in RANDOMIZATION.items():
+    for name, (_, lo, hi) in RANDOMIZATION.items():
         size = n_leg_links if name == "leg_mass_scale" else None
-        v = rng.uniform(lo, hi, size=size)
-        out[name] = v.tolist() if size else float(v)
+        out[name] = rng.uniform(lo, hi, size).tolist() if size else float(rng.uniform(lo, hi))
     return out
 
 
-# per task: (time limit [s], tilt termination, upper bound of the rear thigh target [rad]). 3 s as the
-# authors used for the single jumps; the pronk's 6 s (not in the paper) fits five or more jumps; the
-# back-flip has no tilt termination, and its rear thigh may swing to pi/2 to tuck (authors' setting)
+# per task: (time limit [s], tilt termination, upper bound of the rear thigh target [rad]). The authors' 3 s for the
+# single jumps; the pronk's 6 s (not in the paper) fits five or more jumps; the back-flip has no tilt termination,
+# and its rear thigh may swing to pi/2 to tuck (authors' setting)
 TASKS = {"jump_in_place": (3.0, True, THIGH_RANGE[1]), "jump_forward": (3.0, True, THIGH_RANGE[1]),
          "pronk": (6.0, True, THIGH_RANGE[1]), "backflip": (3.0, False, math.pi / 2)}
 ROBOTS = ("springs", "rigid")
@@ -179,9 +155,7 @@ def pitch_from_quaternion(qx, qy, qz, qw):
 
 def unwrap(prev_unwrapped, wrapped):
     """Continue an unwrapped angle with a new wrapped reading (steps smaller than pi)."""
-    d = wrapped - math.remainder(prev_unwrapped, 2 * math.pi)
-    d = math.remainder(d, 2 * math.pi)
-    return prev_unwrapped + d
+    return prev_unwrapped + math.remainder(wrapped - math.remainder(prev_unwrapped, 2 * math.pi), 2 * math.pi)
 
 
 def symmetric(x12):
@@ -192,10 +166,7 @@ def symmetric(x12):
 
 
 class _Client:
-    """One PyBullet physics server; its functions with the client id bound once.
-
-    (pybullet_utils' BulletClient rebinds the id on every call, a measurable cost at 1 kHz.)
-    """
+    """One PyBullet server, its functions bound once to the client id (BulletClient rebinds per call: slow)."""
 
     def __init__(self, mode):
         with _quiet_c_stdout():
@@ -212,24 +183,19 @@ class _Client:
 class Go1Env:
     """Unitree Go1 jumping world with a Gymnasium-style API (without gym)."""
 
-    def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False,
-                 reward_stage=1, render=False, spring_params=None, randomize=False,
-                 h_until_landing=False):
+    def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False, reward_stage=1, render=False,
+                 spring_params=None, randomize=False, h_until_landing=False):
         self.task_name = task
         time_limit, self.tilt_termination, rear_thigh_high = check_task(task)
         if reward_stage not in (1, 2):
             raise ValueError(f"reward_stage must be 1 (sparse, ARS) or 2 (dense, PPO), got {reward_stage!r}")
-        self.springs_on = bool(springs)
-        self.robot = "springs" if self.springs_on else "rigid"
-        self.obs_noise = bool(obs_noise)
-        self.flight_flag = bool(flight_flag)
-        self.reward_stage = reward_stage
+        self.springs_on, self.obs_noise, self.flight_flag = bool(springs), bool(obs_noise), bool(flight_flag)
+        self.reward_stage, self.randomize = reward_stage, bool(randomize)
         self.h_until_landing = bool(h_until_landing)  # stage 2's r_h stops paying at the first landing
         self.reward_c = (rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2).get(task)  # the task's constants
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.max_steps = int(round(time_limit / POLICY_DT))
-        self.randomize = bool(randomize)
         self.rng = np.random.default_rng(seed)
         self.rand_rng = np.random.default_rng([seed, 1])  # robot draws, apart from the noise stream
         self.spring_params = spring_params or SpringParams()
@@ -237,7 +203,6 @@ class Go1Env:
         self.rand = None
         self.kp, self.kd = KP[self.springs_on].tolist(), KD.tolist()
         self.kp_land, self.kd_land = [KP_LANDING] * 12, [KD_LANDING] * 12
-
         calf = CALF_RANGE[self.springs_on]  # (6,) joint targets for a = -1 and a = +1:
         self.act_low = np.array([HIP_RANGE[0], THIGH_RANGE[0], calf[0]] * 2)
         self.act_high = np.array([HIP_RANGE[1], THIGH_RANGE[1], calf[1], HIP_RANGE[1], rear_thigh_high, calf[1]])
@@ -258,56 +223,46 @@ class Go1Env:
         # the contact pairs in the order the last episode made them, and episodes differ by 1e-5
         self.plane = p.loadURDF("plane.urdf")
         p.changeDynamics(self.plane, -1, lateralFriction=1.0)
-        self.robot_id = self._load_robot(rand)
-        names = {p.getJointInfo(self.robot_id, j)[1].decode(): j for j in range(p.getNumJoints(self.robot_id))}
-        links = {p.getJointInfo(self.robot_id, j)[12].decode(): j for j in range(p.getNumJoints(self.robot_id))}
+        self.robot_id = robot = self._load_robot(rand)
+        names = {p.getJointInfo(robot, j)[1].decode(): j for j in range(p.getNumJoints(robot))}
+        links = {p.getJointInfo(robot, j)[12].decode(): j for j in range(p.getNumJoints(robot))}
         self.joint_ids = [names[n] for n in JOINT_NAMES]
-        self.foot_ids = [links[n] for n in FOOT_NAMES]
-        self.foot_slot = {link: i for i, link in enumerate(self.foot_ids)}
-        for link in range(-1, p.getNumJoints(self.robot_id)):
-            p.changeDynamics(self.robot_id, link, lateralFriction=1.0)
-        if rand is not None:
-            self._apply_randomization(rand)
-        # disable the default velocity motors so that only our torques act
-        p.setJointMotorControlArray(self.robot_id, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)
+        self.foot_slot = {links[n]: i for i, n in enumerate(FOOT_NAMES)}  # foot link -> its place in foot_forces
+        for link in range(-1, p.getNumJoints(robot)):
+            p.changeDynamics(robot, link, lateralFriction=1.0)
+        if rand is not None:  # the drawn leg masses, friction and springs (the payload came with the robot)
+            for link, scale in zip(range(p.getNumJoints(robot)), rand["leg_mass_scale"]):
+                mass, _, inertia = p.getDynamicsInfo(robot, link)[:3]
+                p.changeDynamics(robot, link, mass=mass * scale, localInertiaDiagonal=[i * scale for i in inertia])
+            p.changeDynamics(self.plane, -1, lateralFriction=rand["friction"])
+            self.springs.set_params(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
+        p.setJointMotorControlArray(robot, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)  # motors off
         # the 1 kHz calls, bound once with their arguments (vectorised joint calls: measured faster)
-        cid = p.id
-        self._joint_states = functools.partial(pybullet.getJointStates, self.robot_id, self.joint_ids,
-                                               physicsClientId=cid)
-        self._set_torques = functools.partial(pybullet.setJointMotorControlArray, self.robot_id,
-                                              self.joint_ids, pybullet.TORQUE_CONTROL, physicsClientId=cid)
-        self._step_simulation = functools.partial(pybullet.stepSimulation, physicsClientId=cid)
-        self._ground_contacts = functools.partial(pybullet.getContactPoints, self.robot_id, self.plane,
-                                                  physicsClientId=cid)
-        self._base_pose = functools.partial(pybullet.getBasePositionAndOrientation, self.robot_id,
-                                            physicsClientId=cid)
+        self._joint_states = functools.partial(p.getJointStates, robot, self.joint_ids)
+        self._set_torques = functools.partial(p.setJointMotorControlArray, robot, self.joint_ids, p.TORQUE_CONTROL)
+        self._step_simulation = p.stepSimulation
+        self._ground_contacts = functools.partial(p.getContactPoints, robot, self.plane)
+        self._base_pose = functools.partial(p.getBasePositionAndOrientation, robot)
         for j, q in zip(self.joint_ids, HOME_Q):
-            p.resetJointState(self.robot_id, j, q, 0.0)
-        q_ref = HOME_Q.tolist()
+            p.resetJointState(robot, j, q, 0.0)
         for _ in range(SETTLE_STEPS):
-            self._physics_step(q_ref, self.kp, self.kd)
+            self._physics_step(HOME_Q.tolist(), self.kp, self.kd)
         self._state_id = p.saveState()
 
     def _load_robot(self, rand):
-        """Load the Go1; a drawn payload rides on it as a fixed child link of the trunk.
-
-        A fixed link is part of the articulated body, so PyBullet treats trunk and payload as one
-        rigid body. (A separate body held by a fixed constraint does not: the constraint alone,
-        with a 10 g payload, changed how a stage-1 jump ended, from tilted to landed.) The trunk
-        keeps its own centre of mass, so h, x and pitch are measured as on the nominal robot.
-        """
+        """Load the Go1; a drawn payload rides on it as a fixed child link, one rigid body with the trunk (a
+        separate body held by a fixed constraint, even of 10 g, changed how a stage-1 jump ended). The trunk
+        keeps its own centre of mass, so h, x and pitch are measured as on the nominal robot."""
         p = self.p
         if rand is None or rand["payload_mass"] <= 0.0:
             return p.loadURDF(URDF_PATH, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
         m, x, z = rand["payload_mass"], rand["payload_x"], rand["payload_z"]
         side, inertia = PAYLOAD_BOX, m * PAYLOAD_BOX**2 / 6  # a cube: m side^2 / 6 about each axis
         link = (f'  <joint name="payload_joint" type="fixed"><origin xyz="{x!r} 0 {z!r}" rpy="0 0 0"/>'
-                f'<parent link="trunk"/><child link="payload"/></joint>\n'
-                f'  <link name="payload"><inertial><origin xyz="0 0 0" rpy="0 0 0"/>'
-                f'<mass value="{m!r}"/><inertia ixx="{inertia!r}" ixy="0" ixz="0" '
-                f'iyy="{inertia!r}" iyz="0" izz="{inertia!r}"/></inertial>'
-                f'<visual><geometry><box size="{side} {side} {side}"/></geometry>'
-                f'<material name="black"/></visual></link>\n</robot>')
+                f'<parent link="trunk"/><child link="payload"/></joint>\n  <link name="payload"><inertial>'
+                f'<origin xyz="0 0 0" rpy="0 0 0"/><mass value="{m!r}"/><inertia ixx="{inertia!r}" ixy="0" '
+                f'ixz="0" iyy="{inertia!r}" iyz="0" izz="{inertia!r}"/></inertial><visual><geometry>'
+                f'<box size="{side} {side} {side}"/></geometry><material name="black"/></visual></link>\n</robot>')
         with open(URDF_PATH) as f:
             text = f.read().replace("</robot>", link)
         fd, path = tempfile.mkstemp(suffix=".urdf", prefix="go1_payload_")
@@ -318,19 +273,8 @@ class Go1Env:
         finally:
             os.unlink(path)
         # without a collision shape PyBullet cannot derive the payload's inertia; set it
-        payload_link = p.getNumJoints(robot) - 1
-        p.changeDynamics(robot, payload_link, localInertiaDiagonal=[inertia] * 3)
+        p.changeDynamics(robot, p.getNumJoints(robot) - 1, localInertiaDiagonal=[inertia] * 3)
         return robot
-
-    def _apply_randomization(self, rand):
-        """Leg masses, friction and springs; the payload was loaded with the robot."""
-        p = self.p
-        for link, scale in zip(range(p.getNumJoints(self.robot_id)), rand["leg_mass_scale"]):
-            mass, _, inertia = p.getDynamicsInfo(self.robot_id, link)[:3]
-            p.changeDynamics(self.robot_id, link, mass=mass * scale,
-                             localInertiaDiagonal=[i * scale for i in inertia])
-        p.changeDynamics(self.plane, -1, lateralFriction=rand["friction"])
-        self.springs.set_params(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
 
     def total_mass(self):
         """Robot mass [kg], a payload included (it is one of the robot's links)."""
@@ -338,16 +282,13 @@ class Go1Env:
         return sum(p.getDynamicsInfo(self.robot_id, link)[0] for link in range(-1, p.getNumJoints(self.robot_id)))
 
     def _physics_step(self, q_ref, kp, kd):
-        """One 1 kHz step of torque PD + springs. Returns the applied torque, a list of 12 [N m].
-
-        Plain Python lists, not numpy: for 12 joints this halves the cost of a physics step.
-        """
+        """One 1 kHz step, tau = clip(kp (q_ref - q) - kd qdot) + tau_spring; returns tau, a list of 12
+        [N m] (plain Python lists, not numpy: for 12 joints this halves the cost of a physics step)."""
         states = self._joint_states()
-        q = [s[0] for s in states]
-        qd = [s[1] for s in states]
+        q, qd = [s[0] for s in states], [s[1] for s in states]
         tau = [kp_i * (r - qi) - kd_i * qdi for kp_i, kd_i, r, qi, qdi in zip(kp, kd, q_ref, q, qd)]
         tau = [t if -lim <= t <= lim else (lim if t > 0.0 else -lim)  # clipped motor torque
-               for t, lim in zip(tau, TORQUE_LIMIT_LIST)]
+               for t, lim in zip(tau, TORQUE_LIMIT)]
         if self.springs_on:
             tau = [t + ts for t, ts in zip(tau, self.springs.torque(q, qd))]  # springs add unclipped
         self._set_torques(forces=tau)
@@ -358,10 +299,8 @@ class Go1Env:
     # --- action mapping ------------------------------------------------------------------------
     def action_to_joints(self, action):
         """(6,) action in [-1, 1] -> (12,) joint targets, left legs mirrored (hip negated)."""
-        t = self.act_low + (np.asarray(action) + 1.0) * 0.5 * (self.act_high - self.act_low)
-        front, rear = t[:3], t[3:]
-        return np.array([front[0], front[1], front[2], -front[0], front[1], front[2],
-                         rear[0], rear[1], rear[2], -rear[0], rear[1], rear[2]])
+        t = self.act_low + (np.asarray(action) + 1.0) * 0.5 * (self.act_high - self.act_low)  # front, rear
+        return np.array([t[0], t[1], t[2], -t[0], t[1], t[2], t[3], t[4], t[5], -t[3], t[4], t[5]])
 
     def joints_to_action(self, q12):
         """Inverse of action_to_joints for the right legs."""
@@ -378,17 +317,16 @@ class Go1Env:
             self._build_world(self.rand)  # a new robot: rebuild and settle it (about 25 ms)
         self.p.restoreState(self._state_id)
         self.t = 0
-        pos, self.orn = self.p.getBasePositionAndOrientation(self.robot_id)
+        pos, self.orn = self._base_pose()
         (self.x0, _, self.z0), (self.x, _, self.z) = pos, pos
         self.pitch = self.pitch_unwrapped = self.pitch0 = pitch_from_quaternion(*self.orn)
-        states = self.p.getJointStates(self.robot_id, self.joint_ids)
+        states = self._joint_states()
         self._q, self._qd = np.array([s[0] for s in states]), np.array([s[1] for s in states])
         self._prev_tau6, self.terminated, self._jumps_rewarded, self._step_energy = None, False, 0, 0.0
         # episode trackers (1 kHz); pitch relative to the settled pitch0
         self.m_max_z, self.m_max_drift, self.m_max_forward, self.m_landing_force = pos[2], 0.0, 0.0, 0.0
         self.m_max_abs_pitch = self.m_max_back_pitch = 0.0
         self.in_flight = self.took_off = False  # took_off: the flight flag's latch (single jumps)
-        self.flight_start_t = self.flight_start_x = self.flight_apex = self.first_distance = 0.0
         self.first_landing_forward = None  # (x - x0, largest x - x0) when the first jump landed
         self.apex_heights, self.jump_distances, self.bad_contact, self._step_force = [], [], None, 0.0
         self._contacts()
@@ -399,39 +337,29 @@ class Go1Env:
         forces = [0.0, 0.0, 0.0, 0.0]
         for c in self._ground_contacts():
             slot = self.foot_slot.get(c[3])
-            if slot is None:
-                if self.bad_contact is None:
-                    self.bad_contact = f"link {c[3]} touched the ground"
-            else:
+            if slot is not None:
                 forces[slot] += c[9]
+            elif self.bad_contact is None:
+                self.bad_contact = f"link {c[3]} touched the ground"
         self.foot_forces = forces
         self.n_contact = (forces[0] > 0.0) + (forces[1] > 0.0) + (forces[2] > 0.0) + (forces[3] > 0.0)
         return forces
 
     def _track(self, t_phys):
         """Episode metrics at 1 kHz."""
-        pos, orn = self._base_pose()
-        x, _, z = pos
-        self.pitch = pitch_from_quaternion(*orn)
+        (x, _, z), self.orn = self._base_pose()
+        self.pitch = pitch_from_quaternion(*self.orn)
         self.pitch_unwrapped = unwrap(self.pitch_unwrapped, self.pitch)
-        self.orn = orn
-        if z > self.m_max_z:
-            self.m_max_z = z
-        dx = x - self.x0
-        if dx > self.m_max_forward:
-            self.m_max_forward = dx
-        if abs(dx) > self.m_max_drift:
-            self.m_max_drift = abs(dx)
-        dpitch = self.pitch_unwrapped - self.pitch0
-        if abs(dpitch) > self.m_max_abs_pitch:
-            self.m_max_abs_pitch = abs(dpitch)
-        if -dpitch > self.m_max_back_pitch:  # nose up is negative pitch
-            self.m_max_back_pitch = -dpitch
+        dx, dpitch = x - self.x0, self.pitch_unwrapped - self.pitch0
+        self.m_max_z = max(self.m_max_z, z)
+        self.m_max_forward = max(self.m_max_forward, dx)
+        self.m_max_drift = max(self.m_max_drift, abs(dx))
+        self.m_max_abs_pitch = max(self.m_max_abs_pitch, abs(dpitch))
+        self.m_max_back_pitch = max(self.m_max_back_pitch, -dpitch)  # nose up is negative pitch
         forces = self._contacts()
         f = sum(forces) / self.n_contact if self.n_contact else 0.0
         self._step_force = f  # r_c's f, Eq. (10): the control step's value is its last physics step's
-        if f > self.m_landing_force:
-            self.m_landing_force = f
+        self.m_landing_force = max(self.m_landing_force, f)
         if not self.in_flight and self.n_contact == 0:
             self.in_flight, self.flight_start_t, self.flight_start_x, self.flight_apex = True, t_phys, x, z
             self.flight_start_z = z
@@ -442,18 +370,14 @@ class Go1Env:
                 if (t_phys - self.flight_start_t >= MIN_FLIGHT_TIME - 1e-9
                         and self.flight_apex >= self.flight_start_z + MIN_FLIGHT_RISE):
                     if not self.jump_distances:
-                        self.first_distance = x - self.flight_start_x
                         self.first_landing_forward = (x - self.x0, self.m_max_forward)
                     self.apex_heights.append(self.flight_apex)
                     self.jump_distances.append(x - self.flight_start_x)
         self.x, self.z = x, z
 
     def step(self, action, landing=False):
-        """Advance one policy step (10 physics steps).
-
-        landing=True is the behaviour selector's hook (Sec. II-C): the action is ignored and the
-        homing pose is held with the softer landing gains for this step.
-        """
+        """Advance one policy step (10 physics steps). landing=True is the behaviour selector's hook
+        (Sec. II-C): the action is ignored, the homing pose held with the softer landing gains."""
         a = np.asarray(action, dtype=float)
         if a.shape != (ACT_DIM,):
             raise ValueError(f"action must have shape ({ACT_DIM},), got {a.shape}")
@@ -504,27 +428,21 @@ class Go1Env:
     def _observation(self):
         vel = self.p.getBaseVelocity(self.robot_id)[0]
         obs = np.empty(self.obs_dim)
-        obs[OBS_H] = self.z
-        obs[OBS_HDOT] = vel[2]
-        obs[OBS_THETA] = self.pitch_unwrapped
-        obs[OBS_Q] = symmetric(self._q)
-        obs[OBS_QDOT] = symmetric(self._qd)
+        obs[OBS_H], obs[OBS_HDOT], obs[OBS_THETA] = self.z, vel[2], self.pitch_unwrapped
+        obs[OBS_Q], obs[OBS_QDOT] = symmetric(self._q), symmetric(self._qd)
         if self.obs_noise:
             obs[:OBS_DIM] += self.rng.normal(0.0, OBS_NOISE_STD)
-        if self.flight_flag:
+        if self.flight_flag:  # pronk: b = airborne now. One jump: b latches at take-off (the selector's guard):
+            # as "airborne now", standing before and after the jump look alike (a network imitating stage 1 stood still)
             airborne = self.n_contact == 0
-            if self.task_name == "pronk":  # repeated jumps: b marks the current flight
-                obs[OBS_FLIGHT] = float(airborne)
-            else:  # one jump: b latches at take-off (the selector's flight guard) to the end
-                self.took_off = self.took_off or (airborne and vel[2] > FLIGHT_MIN_HDOT)
-                obs[OBS_FLIGHT] = float(self.took_off)
+            self.took_off = self.took_off or (airborne and vel[2] > FLIGHT_MIN_HDOT)
+            obs[OBS_FLIGHT] = float(airborne if self.task_name == "pronk" else self.took_off)
         return obs
 
     def _info(self):
-        return {"pos": self.p.getBasePositionAndOrientation(self.robot_id)[0], "vel": self.p.getBaseVelocity(
-            self.robot_id)[0], "pitch": self.pitch, "pitch_unwrapped": self.pitch_unwrapped, "pitch0": self.pitch0,
-                "foot_forces": list(self.foot_forces), "feet_in_contact": int(self.n_contact), "t": self.t,
-                "randomization": self.rand}
+        return {"pos": self._base_pose()[0], "vel": self.p.getBaseVelocity(self.robot_id)[0], "pitch": self.pitch,
+                "pitch_unwrapped": self.pitch_unwrapped, "pitch0": self.pitch0, "foot_forces": list(self.foot_forces),
+                "feet_in_contact": int(self.n_contact), "t": self.t, "randomization": self.rand}
 
     def _reward(self, done, early):
         if self.reward_stage == 1:
@@ -535,8 +453,6 @@ class Go1Env:
                 early, apex_rises=[h - self.z0 for h in self.apex_heights], jump_distances=self.jump_distances,
                 t_n=self.t / self.max_steps, max_z=self.m_max_z, back_pitch=self.m_max_back_pitch,
                 landed=self.task_name == "backflip" and self.episode_metrics(early)["success"], c=self.reward_c)
-        if self.task_name not in rewards.STAGE2:
-            return 0.0, {}
         tau6 = symmetric(self._tau)
         delta = np.zeros(6) if self._prev_tau6 is None else tau6 - self._prev_tau6
         self._prev_tau6 = tau6
@@ -550,36 +466,32 @@ class Go1Env:
             forward, d_bar = self.first_landing_forward or (forward, d_bar)
         if c.get("d_at_touchdown"):  # jump in place: r_d is paid once, at the first touchdown (rewards.py)
             drift = abs(self.first_landing_forward[0]) if landed is not None and len(landed) == 1 else None
-        h = self.z
-        if self.h_until_landing and self.first_landing_forward:
-            h = 0.0  # below any h_min: r_h pays nothing once the first jump has landed
-        return rewards.stage2_reward(
-            self.task_name, h, self._step_force, drift, forward, delta,
-            self.pitch_unwrapped - self.pitch0, done, early, self.m_max_z, d_bar,
-            energy=self._step_energy, landed_jumps=landed, back_pitch=-(self.pitch_unwrapped - self.pitch0),
-            max_back_pitch=self.m_max_back_pitch, c=c)
+        # r_h pays nothing once the first jump has landed: h = 0 is below any h_min
+        h = 0.0 if self.h_until_landing and self.first_landing_forward else self.z
+        theta = self.pitch_unwrapped - self.pitch0
+        return rewards.stage2_reward(self.task_name, h, self._step_force, drift, forward, delta, theta, done, early,
+                                     self.m_max_z, d_bar, energy=self._step_energy, landed_jumps=landed,
+                                     back_pitch=-theta, max_back_pitch=self.m_max_back_pitch, c=c)
 
     def episode_metrics(self, terminated=None):
         """The episode's metrics so far (see the module docstring)."""
         if terminated is None:
             terminated = self.terminated
-        distance = (self.x - self.x0) if self.task_name == "pronk" else self.first_distance
         rotation = self.pitch_unwrapped - self.pitch0
-        return {"max_height": float(self.m_max_z), "distance": float(distance), "landing_force": float(
-                self.m_landing_force), "rotation": float(rotation), "jumps": len(self.apex_heights),
-                "success": bool(not terminated and self.upright() > MIN_UPRIGHT
-                                and (self.task_name != "backflip" or -rotation >= BACKFLIP_MIN_ROTATION)
-                                and (self.task_name not in ("jump_in_place", "jump_forward")
-                                     or len(self.apex_heights) >= 1)),
+        first_flight = self.jump_distances[0] if self.jump_distances else 0.0
+        success = (not terminated and self.upright() > MIN_UPRIGHT
+                   and (self.task_name != "backflip" or -rotation >= BACKFLIP_MIN_ROTATION)
+                   and (self.task_name not in ("jump_in_place", "jump_forward") or len(self.apex_heights) >= 1))
+        return {"max_height": float(self.m_max_z),
+                "distance": float(self.x - self.x0 if self.task_name == "pronk" else first_flight),
+                "landing_force": float(self.m_landing_force), "rotation": float(rotation),
+                "jumps": len(self.apex_heights), "success": bool(success),
                 "apex_heights": [float(h) for h in self.apex_heights],
-                "jump_distances": [float(d) for d in self.jump_distances],
-                "steps": int(self.t)}
+                "jump_distances": [float(d) for d in self.jump_distances], "steps": int(self.t)}
 
     def close(self):
-        try:
+        with contextlib.suppress(pybullet.error):
             self.p.disconnect()
-        except pybullet.error:
-            pass
 
 
 # --- stage-1 controller (Sec. II-C): filter, behaviour selector --------------------------------
@@ -587,9 +499,9 @@ BUTTER_B = np.array([0.0078202, 0.0156404, 0.0078202])  # 2nd-order Butterworth,
 BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
 FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
 BACKFLIP_TUCK = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])  # thighs up, calves folded
-# [rad] backward rotation that ends the tuck. With the authors' 5 pi / 8 (1.96 rad), ARS found a
-# flip that over-rotated onto a knee in 10 of 20 evaluation episodes (measured, see NOTES.md);
-# untucking at 1.2 rad slows the turn sooner, and ARS with the same budget found one that lands.
+# [rad] backward rotation that ends the tuck. With the authors' 5 pi / 8 (1.96 rad), ARS found a flip that
+# over-rotated onto a knee in 10 of 20 evaluation episodes (measured, see NOTES.md); untucking at 1.2 rad
+# slows the turn sooner, and ARS with the same budget found one that lands.
 BACKFLIP_TUCK_UNTIL = 1.2
 
 
@@ -614,27 +526,19 @@ class LowPassFilter:
 
 
 def stage1_action(params, obs):
-    """Stage-1 policy output for a 15-D observation, Eq. (1): a = W s_n + b with s_n = (s - mean) / std,
-    clipped to [-1, 1]."""
+    """Eq. (1) on a 15-D observation: a = W s_n + b, s_n = (s - mean) / std, clipped to [-1, 1]."""
     s = (np.asarray(obs)[:OBS_DIM] - params["obs_mean"]) / params["obs_std"]
     return np.clip(params["W"] @ s + params["b"], -1.0, 1.0)
 
 
 class Stage1Controller:
-    """The whole stage-1 controller: policy -> 3 Hz filter during take-off, then the behaviour
-    selector's flight and landing phases (Sec. II-C).
+    """The whole stage-1 controller (Sec. II-C); act(obs, info) -> (action, env.step's landing flag).
 
-    Phases:
-      takeoff  filtered policy output, normal gains
-      flight   entered when no foot touches and hdot > FLIGHT_MIN_HDOT. Jumps: homing pose.
-               Pronk: the last take-off action is held until the apex (hdot <= 0), then the
-               homing pose. Back-flip: the tuck until the backward rotation reaches
-               BACKFLIP_TUCK_UNTIL.
-      landing  entered when hdot < 0 and a foot touches. Jumps: homing pose with the softer
-               landing gains to the end. Pronk: hands back to take-off at once (the authors'
-               pronk), the filter restarted at the homing action. Back-flip: homing pose with
-               normal gains to the end.
-    act(obs, info) -> (action, landing) where landing is env.step's soft-gain flag.
+      takeoff  the policy through the 3 Hz filter, normal gains
+      flight   from no foot touching and hdot > FLIGHT_MIN_HDOT: the homing pose (pronk: the last take-off
+               action until the apex, hdot <= 0; back-flip: BACKFLIP_TUCK until BACKFLIP_TUCK_UNTIL turned)
+      landing  from hdot < 0 and a foot touching: the homing pose to the end, soft gains but for the back-flip
+               (the pronk goes straight back to take-off instead, the filter restarted at the homing action)
     """
 
     def __init__(self, params, home_action, task):
@@ -647,8 +551,7 @@ class Stage1Controller:
         self.phase = "takeoff"
         self.filter.reset(self.home)
         self.last_takeoff = self.home.copy()
-        self.past_apex = False
-        self.tuck_done = False
+        self.past_apex = self.tuck_done = False
 
     def act(self, obs, info):
         hdot = float(info["vel"][2])
@@ -656,15 +559,12 @@ class Stage1Controller:
         if self.phase == "takeoff" and airborne and hdot > FLIGHT_MIN_HDOT:
             self.phase, self.past_apex = "flight", False
         elif self.phase == "flight" and hdot < 0.0 and not airborne:
+            self.phase = "takeoff" if self.task == "pronk" else "landing"
             if self.task == "pronk":
-                self.phase = "takeoff"
                 self.filter.reset(self.home)
-            else:
-                self.phase = "landing"
         if self.phase == "takeoff":
-            a = self.filter(stage1_action(self.params, obs))
-            self.last_takeoff = a
-            return a, False
+            self.last_takeoff = self.filter(stage1_action(self.params, obs))
+            return self.last_takeoff, False
         if self.phase == "flight":
             if self.task == "pronk":
                 self.past_apex = self.past_apex or hdot <= 0.0
@@ -674,8 +574,7 @@ class Stage1Controller:
                 self.tuck_done = self.tuck_done or backward >= BACKFLIP_TUCK_UNTIL
                 return (self.home if self.tuck_done else BACKFLIP_TUCK), False
             return self.home, False
-        # landing
-        return self.home, self.task != "backflip"
+        return self.home, self.task != "backflip"  # landing
 
 
 # --- stage 2's network as a controller ----------------------------------------------------------
@@ -711,8 +610,7 @@ FORMATS = {1: "go1-stage1", 2: "go1-stage2"}
 
 
 def save_policy(path, arrays, stage, task, robot, config):
-    """Stage 1: W, b (Eq. (1)), obs_mean, obs_std. Stage 2: the actor's layers W0, b0, W1, ..., log_std,
-    obs_mean, obs_std. Written atomically."""
+    """Stage 1: W, b (Eq. (1)); stage 2: the actor's W0, b0, W1, ..., log_std; both obs_mean, obs_std. Atomic."""
     meta = {"format": FORMATS[stage], "kind": "linear" if stage == 1 else "mlp", "task": task, "robot": robot,
             "stage": stage, "obs_dim": OBS_DIM if stage == 1 else OBS_DIM_FLIGHT, "act_dim": ACT_DIM, "config": config}
     common.write_file(path, lambda f: np.savez(f, meta=np.array(json.dumps(meta)), **arrays))
@@ -738,7 +636,8 @@ def load_policy(path, task=None, robot=None, stage=None):
     if task is not None and meta["task"] != task:
         raise PolicyFileError(f"{path} was trained for task {meta['task']}, not {task} (--task {meta['task']})")
     if robot is not None and meta["robot"] != robot:
-        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} (--robot {meta['robot']})")
+        raise PolicyFileError(f"{path} was trained for the {meta['robot']} robot, not {robot} "
+                              f"(--robot {meta['robot']})")
     dim = OBS_DIM if meta["stage"] == 1 else OBS_DIM_FLIGHT
     if arrays["obs_mean"].shape != (dim,) or arrays["obs_std"].shape != (dim,):
         raise PolicyFileError(f"{path} has a normaliser for {arrays['obs_mean'].shape} observations, "
@@ -777,8 +676,7 @@ def with_springs(cfg, springs):
     """Settings (a namespace) with the spring flags filled in from springs (unchanged for the rigid robot)."""
     if springs is None:
         return cfg
-    return SimpleNamespace(**vars(cfg) | dict(k_hip=springs.k_hip, k_thigh=springs.k_thigh, k_calf=springs.k_calf,
-                                              spring_damping=springs.c))
+    return SimpleNamespace(**vars(cfg) | {flag: getattr(springs, field) for flag, field in SPRING_FLAGS.items()})
 
 
 def robot_config(springs):
@@ -800,10 +698,8 @@ def trained_springs(path, meta, given):
 
 
 def run_episode(env, controller, seed=None, record=False, on_step=None):
-    """One episode of a controller (act(obs, info) -> (action, landing)).
-
-    -> (return, last info, trajectory rows (t, x, z, pitch) at 100 Hz from t = 0 if record).
-    on_step(info), if given, sees the info after the reset and after every step."""
+    """One episode of a controller (act(obs, info) -> (action, landing)) -> (return, last info, trajectory rows
+    (t, x, z, pitch) at 100 Hz from t = 0 if record). on_step(info) sees the info after reset and each step."""
     obs, info = env.reset(seed=seed)
     controller.reset()
     total, traj, done = 0.0, [], False
