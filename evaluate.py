@@ -1,14 +1,9 @@
-"""Evaluate a policy file of either stage: episode metrics, a JSON report, a GIF, a live view, or
-groups of files compared over their training seeds.
+"""Evaluate a policy file of either stage: episode metrics and a JSON report (see evaluate()), a GIF, a live view,
+or groups of files compared over their training seeds. The metrics are defined once, in go1_env.py.
 
     python evaluate.py results/jump_in_place_springs/seed1/stage2.npz --episodes 20 --seed 1000 --json e.json
     python evaluate.py results/jump_in_place_springs/seed1/stage2.npz --gif jump.gif   # or --gui: live
     python evaluate.py --compare A1,A2,A3 B1,B2,B3    # two settings, three training seeds each
-
-Episodes run with observation noise (as in training) on seeds seed, seed+1, ..., which training
-never uses (its seeds are 64-bit hashes, common.train_seed). The JSON holds {"task", "robot",
-"stage", "policy", "episodes": [metrics + "trajectory": rows (t, x, z, pitch) at 100 Hz],
-"summary": {metric: {"mean", "std"}}}. The metrics are defined once, in go1_env.py.
 """
 import json
 import os
@@ -20,61 +15,57 @@ import numpy as np
 
 import common
 import go1_env
-from go1_env import Go1Env
 
 SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps", "success", "return")
+COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force", " [N]", 0), ("success", "", 2))
+GIF_FPS, GIF_SIZE = 25, (320, 240)
 
 
 def policy_env(path, springs=None, **kw):
-    """A policy file's world and controller: the robot it was trained on (every spring constant the
-    file records), with the spring flags of `springs` on top. -> (meta, env, controller)."""
+    """-> (meta, env, controller) of a policy file, on the robot it was trained on with the flags `springs` on top."""
     arrays, meta = go1_env.load_policy(path)
     params, note = go1_env.trained_springs(path, meta, springs or {})
     if note:
         print(f"note: {note}", file=sys.stderr)
-    stage = meta["stage"]
-    env = Go1Env(meta["task"], springs=params is not None, spring_params=params, flight_flag=stage == 2,
-                 reward_stage=stage, h_until_landing=stage == 2 and bool(meta["config"].get("h_until_landing")), **kw)
+    stage, until_landing = meta["stage"], bool(meta["config"].get("h_until_landing"))
+    env = go1_env.Go1Env(meta["task"], springs=params is not None, spring_params=params, flight_flag=stage == 2,
+                         reward_stage=stage, h_until_landing=stage == 2 and until_landing, **kw)
     return meta, env, go1_env.policy_controller(arrays, meta, env)
 
 
 def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, springs=None):
-    """`episodes` episodes on seeds seed, seed+1, ... -> the JSON report."""
+    """`episodes` episodes, with observation noise as in training, on seeds seed, seed+1, ..., which training never
+    uses (common.train_seed). -> the JSON report: {"task", "robot", "stage", "policy", ..., "episodes": [metrics +
+    "trajectory": rows (t, x, z, pitch) at 100 Hz], "summary": {metric: {"mean", "std"}}}."""
     meta, env, controller = policy_env(path, springs, obs_noise=obs_noise, randomize=randomize)
     eps = []
     for i in range(episodes):
         total, info, traj = go1_env.run_episode(env, controller, seed=seed + i, record=True)
+        drawn = {"randomization": info["randomization"]} if info.get("randomization") else {}  # the random robot
         eps.append(info["metrics"] | {"return": total, "reason": info["reason"],
-                                      "trajectory": [[round(v, 5) for v in row] for row in traj]})
-        if info.get("randomization"):
-            eps[-1]["randomization"] = info["randomization"]
+                                      "trajectory": [[round(v, 5) for v in row] for row in traj]} | drawn)
     env.close()
     values = {k: [float(e[k]) for e in eps] for k in SUMMARY_METRICS}
     summary = {k: {"mean": float(np.mean(v)), "std": float(np.std(v))} for k, v in values.items()}
+    springs_used = go1_env.robot_config(env.spring_params if env.springs_on else None)
     return {"task": meta["task"], "robot": meta["robot"], "stage": meta["stage"], "policy": path, "seed": seed,
-            "randomize": randomize, "spring_params": go1_env.robot_config(env.spring_params if env.springs_on else None),
-            "episodes": eps, "summary": summary}
+            "randomize": randomize, "spring_params": springs_used, "episodes": eps, "summary": summary}
 
 
 def print_table(report):
-    s = report["summary"]
+    s, standing = report["summary"], go1_env.STANDING_Z[report["robot"]]
     print(f"{report['task']} / {report['robot']} / stage {report['stage']}: {len(report['episodes'])} episodes\n"
-          f"max_height: the highest trunk height [m] (standing: {go1_env.STANDING_Z[report['robot']]:.2f} m); "
-          f"distance: the first flight's travel from take-off to touchdown [m] (pronk: the episode's); "
-          f"landing_force [N]; rotation: the pitch turned [rad]; return: the reward of the file's stage; "
-          f"std: the spread over the episodes")
+          f"max_height: the highest trunk height [m] (standing: {standing:.2f} m); distance: the first flight's travel "
+          "from take-off to touchdown [m] (pronk: the episode's); landing_force [N]; rotation: the pitch turned [rad]; "
+          "return: the reward of the file's stage; std: the spread over the episodes")
     print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
     for key in SUMMARY_METRICS:
         print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
 
 
-COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force", " [N]", 0), ("success", "", 2))
-
-
 def compare(groups, episodes=20, seed=1000, **kw):
-    """Each group: policy files of one setting trained on different seeds. -> printed lines: every
-    group's median [min, max] over its files of the episode means, then each later group's paired
-    difference from the first, file by file in the order given (pair them by training seed)."""
+    """Groups of policy files, one setting each on different training seeds -> lines: each group's median [min, max]
+    of the files' episode means, then each later group's paired difference from the first (files paired in order)."""
     if len(groups) < 2 or any(not g for g in groups):
         raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
     if any(len(g) != len(groups[0]) for g in groups):
@@ -94,14 +85,12 @@ def compare(groups, episodes=20, seed=1000, **kw):
     return lines
 
 
-def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip="", springs=None):
-    """One episode rendered headless with PyBullet's CPU renderer, written as an animated GIF;
-    optionally also a strip of six snapshots side by side (paper Figs. 1-2)."""
+def render_gif(path, policy_path, seed=1000, strip="", springs=None):
+    """One episode rendered headless (PyBullet's CPU renderer) to a GIF; optionally a strip of six (paper Figs. 1-2)."""
     from PIL import Image
-
     _, env, controller = policy_env(policy_path, springs)
-    p, (width, height), frames = env.p, size, []
-    every = max(1, int(round(1.0 / (fps * go1_env.POLICY_DT))))
+    p, (width, height), frames = env.p, GIF_SIZE, []
+    every = max(1, int(round(1.0 / (GIF_FPS * go1_env.POLICY_DT))))
     proj = p.computeProjectionMatrixFOV(fov=50, aspect=width / height, nearVal=0.05, farVal=10.0)
 
     def snap(info):
@@ -113,19 +102,17 @@ def render_gif(path, policy_path, seed=1000, fps=25, size=(320, 240), strip="", 
     go1_env.run_episode(env, controller, seed=seed, on_step=snap)
     env.close()
     common.write_file(path, lambda f: frames[0].save(f, format="GIF", save_all=True, append_images=frames[1:],
-                                                     duration=int(1000 / fps), loop=0), kept="")
+                                                     duration=int(1000 / GIF_FPS), loop=0), kept="")
     if strip:
-        picks = [frames[int(i)] for i in np.linspace(0, min(len(frames) - 1, int(1.6 * fps)), 6)]
-        sheet = Image.new("RGB", (width * len(picks), height))
-        for i, im in enumerate(picks):
-            sheet.paste(im, (i * width, 0))
+        sheet = Image.new("RGB", (6 * width, height))
+        for i, k in enumerate(np.linspace(0, min(len(frames) - 1, int(1.6 * GIF_FPS)), 6)):
+            sheet.paste(frames[int(k)], (i * width, 0))
         common.write_file(strip, lambda f: sheet.save(f, format="PNG"), kept="")
     return len(frames)
 
 
 def watch(policy_path, seed=1000, springs=None):
-    """The PyBullet window in real time, the camera following the trunk; episodes (seeds seed,
-    seed+1, ...) loop until the window is closed or Ctrl-C is pressed."""
+    """Episodes (seeds seed, seed+1, ...) in the PyBullet window in real time until it is closed or Ctrl-C."""
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
         raise RuntimeError("--gui needs a display (DISPLAY is not set); on a machine without one, "
                            "render a GIF with --gif instead")
@@ -183,9 +170,8 @@ def main(argv=None):
     signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `evaluate.py ... | head` ends quietly
     parser = common.OneLineParser(description="Evaluate a policy file of stage 1 or 2 (stage1.npz, stage2.npz).")
     parser.add_argument("policy", nargs="?", help="policy file")
-    parser.add_argument("--compare", nargs="+", metavar="A,B,...", default=None,
-                        help="groups of policy files (comma-separated, one per training seed): medians over "
-                             "each group and the paired differences from the first")
+    parser.add_argument("--compare", nargs="+", metavar="A,B,...", help="groups of policy files (comma-separated, "
+                        "one per training seed): medians over each group and the paired differences from the first")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")

@@ -2,11 +2,9 @@
 
     python report.py results     # reads results/<motion>/seed<k>/{eval_*.json, *_progress.csv, *_config.json}
 
-RESULTS.md has the paper's Table I beside the median and [min, max] over training seeds, each seed's
-figures (mean +- std over its evaluation episodes), the springs-over-rigid gain per seed, the
-targets checked over seeds, the randomised robots (Fig. 7) and the training budgets. figures/ gets
-learning curves (one line per seed), trunk trajectories (paper Fig. 5) and the pronk's limit cycle
-(Fig. 6), all from the evaluation and progress files.
+RESULTS.md: the paper's Table I beside the median [min, max] over training seeds, each seed's figures, the
+springs-over-rigid gain per seed, the targets, the randomised robots (Fig. 7) and the training budgets; figures/:
+learning curves, trunk trajectories (Fig. 5) and the pronk's limit cycle (Fig. 6).
 """
 import argparse
 import csv
@@ -15,7 +13,6 @@ import json
 import math
 import os
 import re
-import sys
 
 import matplotlib
 import numpy as np
@@ -25,85 +22,66 @@ import common
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-# paper Table I, ARS+DRL: (mean, std)
-PAPER = {
-    ("jump_in_place", "springs"): {"max_height": (1.206, 0.010), "distance": (0.069, 0.015), "landing_force": (799, 189)},
-    ("jump_in_place", "rigid"): {"max_height": (1.045, 0.003), "distance": (0.207, 0.024), "landing_force": (871, 228)},
-    ("jump_forward", "springs"): {"max_height": (1.100, 0.014), "distance": (1.301, 0.073), "landing_force": (796, 211)},
-    ("jump_forward", "rigid"): {"max_height": (0.995, 0.002), "distance": (1.057, 0.019), "landing_force": (800, 369)},
-}
-ORDER = ["jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid",
-         "pronk_springs", "backflip_springs", "backflip_rigid", "jump_in_place_springs_rand",
-         "jump_forward_springs_rand"]
+# paper Table I, ARS+DRL: the means of max height [m] and distance [m]
+PAPER = {("jump_in_place", "springs"): (1.206, 0.069), ("jump_in_place", "rigid"): (1.045, 0.207),
+         ("jump_forward", "springs"): (1.100, 1.301), ("jump_forward", "rigid"): (0.995, 1.057)}
+ORDER = ["jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid", "pronk_springs",
+         "backflip_springs", "backflip_rigid", "jump_in_place_springs_rand", "jump_forward_springs_rand"]
 TARGET_SEEDS = (1, 2, 3)  # the targets hold over these training seeds
+SEED_FILES = {"": "eval_{}.json", "rand_": "eval_{}_rand.json", "progress_": "{}_progress.csv",
+              "config_": "{}_config.json"}
 
 
-def load(path, empty=None):
+def load(path):
+    """A CSV file's rows or a JSON file's content; [] (CSV) or None (JSON) where the file is missing."""
     if not os.path.isfile(path):
-        return empty
+        return [] if path.endswith(".csv") else None
     with open(path) as f:
         return list(csv.DictReader(f)) if path.endswith(".csv") else json.load(f)
 
 
 def collect(results_dir):
-    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1", "progress_stage1", "config_stage1", ...}}}"""
+    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1" (on randomised robots), "progress_stage1",
+    "config_stage1", ...}}}, from each seed folder's SEED_FILES"""
     out = {}
     for d in sorted(glob.glob(os.path.join(results_dir, "*", "seed*"))):
         m = re.fullmatch(r"seed(\d+)", os.path.basename(d))
-        if not m or not os.path.isdir(d):
-            continue
-        entry = {}
-        for stage in ("stage1", "stage2"):
-            entry[stage] = load(os.path.join(d, f"eval_{stage}.json"))
-            entry[f"rand_{stage}"] = load(os.path.join(d, f"eval_{stage}_rand.json"))  # on randomised robots
-            entry[f"progress_{stage}"] = load(os.path.join(d, f"{stage}_progress.csv"), [])
-            entry[f"config_{stage}"] = load(os.path.join(d, f"{stage}_config.json"), {})
-        if any(entry.values()):
-            out.setdefault(os.path.basename(os.path.dirname(d)), {})[int(m.group(1))] = entry
+        if m and os.path.isdir(d):
+            entry = {prefix + stage: load(os.path.join(d, name.format(stage)))
+                     for stage in ("stage1", "stage2") for prefix, name in SEED_FILES.items()}
+            if any(entry.values()):
+                out.setdefault(os.path.basename(os.path.dirname(d)), {})[int(m.group(1))] = entry
     return {name: dict(sorted(seeds.items())) for name, seeds in sorted(
         out.items(), key=lambda kv: ORDER.index(kv[0]) if kv[0] in ORDER else 99)}
 
 
 def better_stage(seed_dir):
     """The policy file of the stage that succeeds more often (stage 2 on a tie), or ''."""
-    best, rate = "", -1.0
-    for name in ("stage2", "stage1"):
-        ev = load(os.path.join(seed_dir, f"eval_{name}.json"))
-        if ev and ev["summary"]["success"]["mean"] > rate:
-            best, rate = os.path.join(seed_dir, f"{name}.npz"), ev["summary"]["success"]["mean"]
-    return best
+    evaluations = {name: load(os.path.join(seed_dir, f"eval_{name}.json")) for name in ("stage2", "stage1")}
+    rates = {name: ev["summary"]["success"]["mean"] for name, ev in evaluations.items() if ev}
+    return os.path.join(seed_dir, f"{max(rates, key=rates.get)}.npz") if rates else ""  # max keeps the first of equals
 
 
 def pronk_stats(episodes):
-    """Means over episodes of each episode's travel per jump and apex spread of jumps 3+ (None where
-    no episode has them)."""
+    """Means over episodes of the travel per jump and the apex spread of jumps 3+ (None where no episode has them)."""
     travel = [e["distance"] / len(e["jump_distances"]) for e in episodes if e.get("jump_distances")]
     spread = [float(np.std(e["apex_heights"][2:])) for e in episodes if len(e.get("apex_heights") or []) >= 4]
     return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex_spread", spread))}
 
 
-def per_seed(data, name, stage, key, rand=False):
-    """-> {seed: mean of `key` over that seed's evaluation episodes} for the seeds evaluated."""
+def per_seed(data, name, stage, key):
+    """-> {seed: mean of `key` over the seed's evaluation episodes of `stage` ("stage2", "rand_stage2", ...)}."""
     out = {}
     for seed, entry in (data.get(name) or {}).items():
-        rep = entry[("rand_" if rand else "") + stage]
-        if rep and key in rep["summary"]:
-            out[seed] = rep["summary"][key]["mean"]
-        elif rep:  # a seed without the jumps to measure fails the check, it is not missing
-            value = pronk_stats(rep["episodes"])[key]
+        rep = entry[stage]
+        if rep:  # a seed without the jumps to measure fails the check, it is not missing
+            value = rep["summary"][key]["mean"] if key in rep["summary"] else pronk_stats(rep["episodes"])[key]
             out[seed] = value if value is not None else math.inf if key == "apex_spread" else 0.0
     return out
 
 
-def spread(values, shown=lambda v: f"{v:.3f}"):
-    """'median [min, max]' over seeds, or '-'."""
-    v = sorted(values)
-    return "-" if not v else shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
-
-
 def acceptance(data):
-    """The targets, checked over training seeds 1-3: rows (what, target, measured, met), met None
-    where a seed's files are missing."""
+    """The targets over seeds 1-3: rows (what, target, measured, met); met None where a seed's files are missing."""
     rows = []
     metres, rate = (lambda v: f"{v:.3f} m"), (lambda v: f"{v:.0%}")
     median, worst, largest = (lambda v: float(np.median(v))), min, max
@@ -116,30 +94,29 @@ def acceptance(data):
         rows.append((what, target, shown_value, None if len(have) < 3 else bool(ok(value))))
 
     def gain(pairs):  # springs over rigid, the ratio of the medians over seeds
-        a, b = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
-        return a / b - 1 if b > 0 else None
+        springs, rigid = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
+        return springs / rigid - 1 if rigid > 0 else None
     for task, key, floors, least in (("jump_in_place", "max_height", (1.15, 1.00), 0.10),
                                      ("jump_forward", "distance", (1.20, 1.00), 0.15)):
-        word, med = key.replace("_", " "), {}
+        word, stage2 = key.replace("_", " "), {}
         for robot, floor in zip(("springs", "rigid"), floors):
             name = f"{task}_{robot}"
             two, one = per_seed(data, name, "stage2", key), per_seed(data, name, "stage1", key)
-            med[robot] = two
-            check(f"{name}, stage 2 {word}: median over seeds", f">= {floor:.2f} m", two, lambda v, f=floor: v >= f,
-                  metres, median)
-            check(f"{name}, stage 2 {word}: worst seed", f">= {0.9 * floor:.3f} m", two,
-                  lambda v, f=floor: v >= 0.9 * f, metres, worst)
+            stage2[robot], what = two, f"{name}, stage 2 {word}"
+            check(f"{what}: median over seeds", f">= {floor:.2f} m", two, lambda v: v >= floor, metres, median)
+            check(f"{what}: worst seed", f">= {0.9 * floor:.3f} m", two, lambda v: v >= 0.9 * floor, metres, worst)
             check(f"{name}, stage 2 success: worst seed", ">= 90 %", per_seed(data, name, "stage2", "success"),
                   lambda v: v >= 0.9, rate, worst)
             check(f"{name}: stage 2 beats stage 1 on every seed ({word})", "> 0",
-                  {s: two[s] - one[s] for s in two if s in one}, lambda v: v > 0,
+                  {s: v - one[s] for s, v in two.items() if s in one}, lambda v: v > 0,
                   lambda v: f"{v:+.3f} m (the smallest gain)", worst)
             if task == "jump_in_place":
                 drift = {s: abs(v) for s, v in per_seed(data, name, "stage2", "distance").items()}
-                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres, largest)
-        both = {s: (med["springs"][s], med["rigid"][s]) for s in med["springs"] if s in med["rigid"]}
+                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres,
+                      largest)
+        both = {s: (v, stage2["rigid"][s]) for s, v in stage2["springs"].items() if s in stage2["rigid"]}
         check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{least:.0%}", both,
-              lambda v, g=least: v is not None and v >= g, lambda v: "-" if v is None else f"{v:+.1%}", gain)
+              lambda v: v is not None and v >= least, lambda v: f"{v:+.1%}", gain)
     for key, what, target, ok, shown, combine in (
             ("jumps", "jumps in 6 s", ">= 5", lambda v: v >= 5, lambda v: f"{v:.1f}", worst),
             ("travel", "travel per jump", ">= 0.25 m", lambda v: v >= 0.25, metres, worst),
@@ -151,8 +128,8 @@ def acceptance(data):
     check("backflip_springs, stage 2 flips landed: median seed", ">= 80 %", flips, lambda v: v >= 0.8, rate, median)
     check("backflip_springs, stage 2 flips landed: worst seed", ">= 60 %", flips, lambda v: v >= 0.6, rate, worst)
     for task, floor in (("jump_in_place", 0.9), ("jump_forward", 0.8)):  # randomised robots, seed 1 only
-        r = per_seed(data, f"{task}_springs_rand", "stage2", "success", rand=True).get(1)
-        nominal = per_seed(data, f"{task}_springs", "stage2", "success", rand=True).get(1)
+        r = per_seed(data, f"{task}_springs_rand", "rand_stage2", "success").get(1)
+        nominal = per_seed(data, f"{task}_springs", "rand_stage2", "success").get(1)
         shown = "-" if r is None else f"{r:.0%}" + ("" if nominal is None else f" (ARS+DRL {nominal:.0%})")
         rows.append((f"{task}, seed 1, randomised robots: ARS+DRL-r success", f">= {floor:.0%}, above ARS+DRL",
                      shown, None if None in (r, nominal) else r >= floor and r > nominal))
@@ -168,33 +145,36 @@ def acceptance_md(data):
 
 
 def results_md(data):
-    def cell(stat, digits=3):
-        return f"{stat['mean']:.{digits}f} ± {stat['std']:.{digits}f}"
+    def spread(values, shown):  # 'median [min, max]' over seeds
+        v = sorted(values)
+        return shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
 
     lines = ["# Results", "", "Measured by `evaluate.py` on the policy files in this folder: 20 episodes with "
              "observation noise on seeds 1000-1019, never used in training. Over training seeds: the median "
              "and [min, max] of the seeds' episode means. Paper: Table I, ARS+DRL.", "",
              "| motion | stage | seeds | max height [m] | distance [m] | landing force [N] | success | "
              "paper height | paper distance |", "|---|---|---|---|---|---|---|---|---|"]
-    each = []
+    each, budget = [], []  # the rows of the tables of each seed and of the training budgets
     for name, seeds in data.items():
         for stage in ("stage1", "stage2"):
             reps = [e[stage] for e in seeds.values() if e[stage]]
             if reps:
-                paper = PAPER.get((reps[0]["task"], reps[0]["robot"]), {})
-                cols = [spread([r["summary"][k]["mean"] for r in reps], f.format) for k, f in
-                        (("max_height", "{:.3f}"), ("distance", "{:.3f}"), ("landing_force", "{:.0f}"), ("success", "{:.0%}"))]
-                cols += [f"{paper[k][0]:.3f}" if k in paper else "-" for k in ("max_height", "distance")]
+                formats = {"max_height": "{:.3f}", "distance": "{:.3f}", "landing_force": "{:.0f}", "success": "{:.0%}"}
+                cols = [spread([r["summary"][k]["mean"] for r in reps], f.format) for k, f in formats.items()]
+                paper = PAPER.get((reps[0]["task"], reps[0]["robot"]))
+                cols += [f"{v:.3f}" for v in paper] if paper else ["-", "-"]
                 lines.append(f"| {name} | {stage[-1]} | {len(reps)} | {' | '.join(cols)} |")
         for seed, entry in seeds.items():
-            for stage in ("stage1", "stage2"):
-                if entry[stage]:
-                    s, p = entry[stage]["summary"], pronk_stats(entry[stage]["episodes"])
-                    extra = [f"{p[k]:.3f}" if p[k] is not None and name.startswith(("pronk", "backflip")) else "-"
-                             for k in ("travel", "apex_spread")]
-                    each.append(f"| {name} | {seed} | {stage[-1]} | {cell(s['max_height'])} | {cell(s['distance'])} "
-                                f"| {cell(s['landing_force'], 0)} | {s['jumps']['mean']:.1f} | {' | '.join(extra)} "
-                                f"| {s['success']['mean']:.0%} |")
+            for stage in [stage for stage in ("stage1", "stage2") if entry[stage]]:  # the stages evaluated
+                s, p = entry[stage]["summary"], pronk_stats(entry[stage]["episodes"])
+                cols = [f"{s[k]['mean']:.{d}f} ± {s[k]['std']:.{d}f}" for k, d in
+                        (("max_height", 3), ("distance", 3), ("landing_force", 0))] + [f"{s['jumps']['mean']:.1f}"]
+                cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith(("pronk", "backflip")) else "-"
+                         for k in ("travel", "apex_spread")]
+                each.append(f"| {name} | {seed} | {stage[-1]} | {' | '.join(cols)} | {s['success']['mean']:.0%} |")
+            cols = [f"{int(float(run[-1]['env_steps'])) / 1e6:.2f} M steps, {float(run[-1]['wall_time']) / 60:.1f} min"
+                    if run else "-" for run in (entry["progress_stage1"], entry["progress_stage2"])]  # progress rows
+            budget.append(f"| {name} | {seed} | {' | '.join(cols)} |")
     lines += ["", "Each seed (mean ± std over its evaluation episodes; for the pronk and the back-flip also the "
               "travel per jump and the apex spread of jumps 3+):", "",
               "| motion | seed | stage | max height [m] | distance [m] | landing force [N] | jumps | "
@@ -206,45 +186,36 @@ def results_md(data):
         for seed in sorted(set(s) & set(r)):
             gain = f"{s[seed] / r[seed] - 1:+.1%}" if r[seed] > 0 else "-"
             lines.append(f"| {task} ({key.replace('_', ' ')}) | {seed} | {s[seed]:.3f} | {r[seed]:.3f} | {gain} |")
-    lines += acceptance_md(data) + randomised_md(data)
-    lines += ["", "Training budget (environment steps and wall time of each run on a 2-core machine, one worker "
-              "per run, two runs at a time; stage 2's steps leave out its behaviour cloning):", "",
-              "| motion | seed | stage 1 | stage 2 |", "|---|---|---|---|"]
-    for name, seeds in data.items():
-        for seed, entry in seeds.items():
-            cols = [f"{int(float(rows[-1]['env_steps'])) / 1e6:.2f} M steps, {float(rows[-1]['wall_time']) / 60:.1f} min"
-                    if rows else "-" for rows in (entry["progress_stage1"], entry["progress_stage2"])]
-            lines.append(f"| {name} | {seed} | {' | '.join(cols)} |")
-    return "\n".join(lines) + "\n"
-
-
-def randomised_md(data, seed=1):
-    """The paper's Fig. 7 policies of one training seed on randomised robots."""
-    lines = []
+    lines += acceptance_md(data)
+    rand = []  # the paper's Fig. 7 policies of training seed 1 on randomised robots
     for task in ("jump_in_place", "jump_forward"):
         for label, suffix, key in (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),
                                    ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2")):
-            rep = ((data.get(f"{task}_springs{suffix}") or {}).get(seed) or {}).get(key)
+            rep = ((data.get(f"{task}_springs{suffix}") or {}).get(1) or {}).get(key)
             if rep:
                 s = rep["summary"]
-                lines.append(f"| {task} | {label} | {s['success']['mean']:.0%} | {s['max_height']['mean']:.3f} | "
-                             f"{s['distance']['mean']:.3f} |")
-    return lines and ["", "Randomised robots (paper Table II ranges, a new robot every episode, 50 episodes on seeds "
-                      f"5000-5049; Fig. 7), training seed {seed}: ARS and ARS+DRL were trained on the nominal robot, "
-                      "ARS-r and ARS+DRL-r on randomised ones.", "",
-                      "| motion | policy | success | max height [m] | distance [m] |", "|---|---|---|---|---|", *lines]
+                rand.append(f"| {task} | {label} | {s['success']['mean']:.0%} | {s['max_height']['mean']:.3f} | "
+                            f"{s['distance']['mean']:.3f} |")
+    if rand:
+        lines += ["", "Randomised robots (paper Table II ranges, a new robot every episode, 50 episodes on seeds "
+                  "5000-5049; Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal robot, "
+                  "ARS-r and ARS+DRL-r on randomised ones.", "",
+                  "| motion | policy | success | max height [m] | distance [m] |", "|---|---|---|---|---|", *rand]
+    lines += ["", "Training budget (environment steps and wall time of each run on a 2-core machine, one worker "
+              "per run, two runs at a time; stage 2's steps leave out its behaviour cloning):", "",
+              "| motion | seed | stage 1 | stage 2 |", "|---|---|---|---|", *budget]
+    return "\n".join(lines) + "\n"
 
 
-def save_figure(fig, fig_dir, name):
-    path = os.path.join(fig_dir, name)
-    fig.savefig(path, dpi=90, bbox_inches="tight")
-    plt.close(fig)
-    return path
-
-
-def plot_learning_curves(data, fig_dir):
+def plot_figures(data, fig_dir):
+    """Learning curves, the trunk trajectories of Fig. 5 and the pronk's limit cycle of Fig. 6 -> the paths written."""
     paths = []
-    for name, seeds in data.items():
+
+    def save(fig, name):
+        paths.append(os.path.join(fig_dir, name))
+        fig.savefig(paths[-1], dpi=90, bbox_inches="tight")
+        plt.close(fig)
+    for name, seeds in data.items():  # learning curves: each stage's return over environment steps, a line per seed
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
         for seed, entry in seeds.items():
             for ax, rows in zip(axes, (entry["progress_stage1"], entry["progress_stage2"])):
@@ -257,45 +228,34 @@ def plot_learning_curves(data, fig_dir):
         for ax in axes:
             if ax.lines:
                 ax.legend(fontsize=7)
-        paths.append(save_figure(fig, fig_dir, f"learning_{name}.png"))
-    return paths
-
-
-def plot_trajectories(data, fig_dir):
-    paths = []
-    for task in ("jump_in_place", "jump_forward"):
+        save(fig, f"learning_{name}.png")
+    first = {name: seeds[min(seeds)] for name, seeds in data.items() if seeds}  # each motion's first seed
+    for task in ("jump_in_place", "jump_forward"):  # Fig. 5: the trunk's path in the x-z plane
         fig, ax = plt.subplots(figsize=(6, 3.2))
         for robot, color in (("springs", "tab:orange"), ("rigid", "tab:blue")):
-            seeds = data.get(f"{task}_{robot}") or {}
             for stage, style in (("stage1", "--"), ("stage2", "-")):
-                rep = seeds[min(seeds)][stage] if seeds else None
+                rep = first.get(f"{task}_{robot}", {}).get(stage)
                 if rep:
                     traj = rep["episodes"][0]["trajectory"]
                     ax.plot([r[1] for r in traj], [r[2] for r in traj], style, color=color,
                             label=f"{robot}, stage {stage[-1]}")
-        if not ax.lines:
+        if not ax.lines:  # neither robot has an evaluation of this task
             plt.close(fig)
             continue
         ax.set(title=f"{task}: trunk trajectory (first seed, first episode)", xlabel="x [m]", ylabel="z [m]")
         ax.legend(fontsize=7)
-        paths.append(save_figure(fig, fig_dir, f"trajectory_{task}.png"))
+        save(fig, f"trajectory_{task}.png")
+    pronk = first.get("pronk_springs", {})
+    rep = pronk.get("stage2") or pronk.get("stage1")
+    if rep:  # Fig. 6: trunk height and pitch against their rates, one colour per second, converging
+        traj = np.array(rep["episodes"][0]["trajectory"])
+        fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+        for ax, y, label in ((axes[0], traj[:, 2], "height z [m]"), (axes[1], traj[:, 3], "pitch [rad]")):
+            sc = ax.scatter(y, np.gradient(y, traj[:, 0]), c=traj[:, 0], s=3, cmap="viridis")
+            ax.set(xlabel=label, ylabel="rate", title=f"pronk, stage {rep['stage']}, first seed: {label.split()[0]}")
+        fig.colorbar(sc, ax=axes, label="t [s]")
+        save(fig, "pronk_limit_cycle.png")
     return paths
-
-
-def plot_pronk_cycle(data, fig_dir):
-    """Paper Fig. 6: trunk height and pitch against their rates, one colour per second, converging."""
-    seeds = data.get("pronk_springs") or {}
-    entry = seeds[min(seeds)] if seeds else {}
-    rep = entry.get("stage2") or entry.get("stage1")
-    if not rep:
-        return []
-    traj = np.array(rep["episodes"][0]["trajectory"])
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-    for ax, y, label in ((axes[0], traj[:, 2], "height z [m]"), (axes[1], traj[:, 3], "pitch [rad]")):
-        sc = ax.scatter(y, np.gradient(y, traj[:, 0]), c=traj[:, 0], s=3, cmap="viridis")
-        ax.set(xlabel=label, ylabel="rate", title=f"pronk, stage {rep['stage']}, first seed: {label.split()[0]}")
-    fig.colorbar(sc, ax=axes, label="t [s]")
-    return [save_figure(fig, fig_dir, "pronk_limit_cycle.png")]
 
 
 def main(argv=None):
@@ -304,19 +264,19 @@ def main(argv=None):
     parser.add_argument("--better-stage", action="store_true",
                         help="print the policy file of RESULTS_DIR (one seed's folder) that succeeds more often")
     args = parser.parse_args(argv)
-    data = collect(args.results_dir) if os.path.isdir(args.results_dir) and not args.better_stage else None
-    if not os.path.isdir(args.results_dir) or data == {}:
-        what = "is not a folder" if data is None else "has no results (*/seed*/eval_stage*.json)"
-        print(f"report.py: error: {args.results_dir} {what}", file=sys.stderr)
-        sys.exit(2)
+    if not os.path.isdir(args.results_dir):
+        parser.exit(2, f"report.py: error: {args.results_dir} is not a folder\n")
     if args.better_stage:
         return print(better_stage(args.results_dir))
+    data = collect(args.results_dir)
+    if not data:
+        parser.exit(2, f"report.py: error: {args.results_dir} has no results (*/seed*/eval_stage*.json)\n")
     fig_dir = os.path.join(args.results_dir, "figures")
     os.makedirs(fig_dir, exist_ok=True)
-    figs = plot_learning_curves(data, fig_dir) + plot_trajectories(data, fig_dir) + plot_pronk_cycle(data, fig_dir)
+    figs = plot_figures(data, fig_dir)
     figs += sorted(glob.glob(os.path.join(fig_dir, "*.gif"))) + sorted(glob.glob(os.path.join(fig_dir, "*_strip.png")))
-    md = results_md(data) + "\n## Figures\n\n" + "\n".join(
-        f"![{os.path.basename(p)}](figures/{os.path.basename(p)})" for p in figs) + "\n"
+    md = results_md(data) + "\n## Figures\n\n" + "\n".join(f"![{os.path.basename(p)}](figures/{os.path.basename(p)})"
+                                                           for p in figs) + "\n"
     common.write_file(os.path.join(args.results_dir, "RESULTS.md"), lambda f: f.write(md.encode()), kept="")
     print(f"wrote {args.results_dir}/RESULTS.md and {len(figs)} figures")
 
