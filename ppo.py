@@ -82,7 +82,6 @@ HELP = dict(task="jump_in_place | jump_forward | pronk | backflip",
             init="the stage-1 policy file to start from (required)")
 FLAGS = ("task", "robot", "init", "seed", "obs_noise", "randomize", "k_hip", "k_thigh", "k_calf", "spring_damping",
          "workers", "out", "run_dir", "resume", "overwrite")
-HIDDEN = (64, 64)
 
 
 def config(**given):
@@ -111,9 +110,9 @@ def check(cfg):
 
 
 # --- networks (Sec. IV-A: [64, 64] tanh for both) ------------------------------------------------
-def mlp(n_in, n_out):
-    return nn.Sequential(nn.Linear(n_in, HIDDEN[0]), nn.Tanh(), nn.Linear(HIDDEN[0], HIDDEN[1]), nn.Tanh(),
-                         nn.Linear(HIDDEN[1], n_out))
+def mlp(n_in, n_out, hidden=64):
+    return nn.Sequential(nn.Linear(n_in, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
+                         nn.Linear(hidden, n_out))
 
 
 class ActorCritic(nn.Module):
@@ -154,18 +153,13 @@ class RunningNorm:
     def __init__(self, dim, clip=10.0):
         self.n, self.mean, self.m2, self.clip = 0, np.zeros(dim), np.zeros(dim), clip
 
-    def update(self, x):
-        x = np.asarray(x, dtype=float)
-        count = x.shape[0]
-        if count == 0:
-            return
-        b_mean = x.mean(0)
-        b_m2 = ((x - b_mean) ** 2).sum(0)
-        n = self.n + count
-        delta = b_mean - self.mean
-        self.mean = self.mean + delta * count / n
-        self.m2 = self.m2 + b_m2 + delta ** 2 * self.n * count / n
-        self.n = n
+    def update(self, x):  # Chan et al.'s merge of the batch's mean and squared deviations
+        x, n = np.asarray(x, dtype=float), self.n + len(x)
+        if len(x):
+            delta = x.mean(0) - self.mean
+            self.mean = self.mean + delta * len(x) / n
+            self.m2 = self.m2 + ((x - x.mean(0)) ** 2).sum(0) + delta ** 2 * self.n * len(x) / n
+            self.n = n
 
     @property
     def std(self):
@@ -404,7 +398,9 @@ def train(cfg):
         st["wall_time"] = time.time() - t_start
         ck = {"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
               "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2)} | st
-        common.write_file(path("checkpoint.pt"), torch_bytes(ck))
+        buf = io.BytesIO()  # serialised in memory first: a full disk fails in write_file, which names the file
+        torch.save(ck, buf)
+        common.write_file(path("checkpoint.pt"), lambda f: f.write(buf.getvalue()))
 
     def keep(score):  # policy.npz: the best-scored network so far (the latest before any scoring)
         if score is not None:
@@ -497,14 +493,6 @@ def train(cfg):
 
 
 # --- the policy file ------------------------------------------------------------------------------
-def torch_bytes(obj):
-    """A writer of obj's torch serialisation, made in memory first: a full disk then fails in the
-    file's write (an error that names the file), not inside torch."""
-    buf = io.BytesIO()
-    torch.save(obj, buf)
-    return lambda f: f.write(buf.getvalue())
-
-
 def save_policy(path, model, norm, task, robot, config):
     """The actor's layers W0, b0, ..., its log std and the normaliser, in the format of stage 1's files."""
     arrays = {f"{n}{i}": a for i, layer in enumerate(numpy_weights(model.actor)) for n, a in zip("Wb", layer)}
