@@ -18,11 +18,10 @@ nu delta_std.
     python ars.py --task jump_in_place --robot springs --seed 1
     python ars.py --task jump_in_place --robot springs --seed 1 --resume    # continue a killed run
 
-Run folder (default runs/<task>_<robot>_stage1_seed<seed>): config.json, progress.csv,
-checkpoint.npz (--resume continues the run exactly) and policy.npz (W, b, normaliser and config:
-what evaluate.py and ppo.py load), the best of the iterates scored every select_every iterations.
-Every episode is seeded from (seed, search, iteration, job): a run is the same for any number of
-workers.
+Run folder (default runs/<task>_<robot>_stage1_seed<seed>): config.json, progress.csv, checkpoint.npz
+(--resume continues the run exactly) and policy.npz (W, b, normaliser and config: what evaluate.py and ppo.py
+load), the best of the iterates scored every select_every iterations. Every episode is seeded from
+(seed, search, iteration, job): a run is the same for any number of workers.
 """
 import functools
 import os
@@ -51,8 +50,7 @@ RECIPES = {
     "backflip": SEARCH | dict(max_env_steps=1_800_000),
 }
 DEFAULTS = common.RUN | dict(eval_episodes=2)  # episodes of the policy itself per iteration (logged only)
-FLAGS = ("task", "robot", "seed", "obs_noise", "randomize", "k_hip", "k_thigh", "k_calf", "spring_damping", "workers",
-         "out", "run_dir", "resume", "overwrite")
+FLAGS = tuple(common.RUN)  # the run's settings are flags; the recipe's and eval_episodes are set with --set
 
 
 def config(**given):
@@ -167,7 +165,7 @@ class Search:
 
 
 def iterate(cfg, pool, search, c):
-    """One ARS iteration of search c (the algorithm above); -> (train results, eval results, env steps)."""
+    """One ARS iteration of search c (the algorithm above); -> (the 2N returns, eval results, env steps)."""
     theta, norm = search.theta, search.norm
     # the directions come from (seed, search, iteration): a resumed run needs no RNG state
     deltas = np.random.default_rng([cfg.seed, c, search.iteration]).standard_normal((cfg.n_directions, theta.size))
@@ -179,13 +177,12 @@ def iterate(cfg, pool, search, c):
              for e in range(cfg.eval_episodes)]
     results = pool.run(jobs)
     train_res, eval_res = results[:2 * cfg.n_directions], results[2 * cfg.n_directions:]
-    r_plus = np.array([r["return"] for r in train_res[0::2]])
-    r_minus = np.array([r["return"] for r in train_res[1::2]])
+    returns = np.array([r["return"] for r in train_res])  # (2N,) r_1+, r_1-, r_2+, ...
     bad = f"at iteration {search.iteration + 1}; the last good checkpoint is kept"
-    if not np.all(np.isfinite(np.concatenate([r_plus, r_minus]))):
+    if not np.all(np.isfinite(returns)):
         raise RuntimeError(f"non-finite returns {bad}")
     with np.errstate(over="ignore", invalid="ignore"):
-        theta, _ = ars_update(theta, deltas, r_plus, r_minus, cfg.n_top, cfg.step_size)
+        theta, _ = ars_update(theta, deltas, returns[0::2], returns[1::2], cfg.n_top, cfg.step_size)
     if not np.all(np.isfinite(theta)):
         raise RuntimeError(f"the update made the weights non-finite {bad}")
     for r in train_res:  # merged in job order: the same whatever the worker count
@@ -193,7 +190,7 @@ def iterate(cfg, pool, search, c):
     search.theta, search.iteration = theta, search.iteration + 1
     steps = sum(r["steps"] for r in train_res)
     search.steps += steps
-    return train_res, eval_res, steps
+    return returns, eval_res, steps
 
 
 PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return", "max_return", "eval_return",
@@ -238,9 +235,8 @@ def train(cfg):
             c = next((c for c, s in enumerate(searches) if s.steps < restart_budget),
                      max(range(len(searches)), key=lambda c: (searches[c].best_score, -c)))
             search = searches[c]
-            train_res, eval_res, steps = iterate(cfg, pool, search, c)
+            returns, eval_res, steps = iterate(cfg, pool, search, c)
             env_steps += steps
-            returns = np.array([r["return"] for r in train_res])
             row = {"search": c, "iteration": search.iteration, "env_steps": env_steps,
                    "wall_time": round(time.time() - t_start, 2), "mean_return": float(returns.mean()),
                    "max_return": float(returns.max())}
@@ -263,7 +259,7 @@ def train(cfg):
                     go1_env.save_policy(path("policy.npz"), params, 1, cfg.task, cfg.robot, config | {
                         "selected_search": c, "selected_iteration": search.iteration, "selected_score": best_score})
             common.append_row(path("progress.csv"), PROGRESS_FIELDS, row)
-            arrays = {k: v for i, s_ in enumerate(searches) for k, v in s_.state(i).items()}
+            arrays = {k: v for i, s in enumerate(searches) for k, v in s.state(i).items()}
             wall = row["wall_time"]
             common.write_file(path("checkpoint.npz"), lambda f: np.savez(
                 f, env_steps=np.array(env_steps), wall_time=np.array(wall), best_score=np.array(best_score),

@@ -1,8 +1,6 @@
 """What ars.py and ppo.py share and neither is about: settings and the command line, training seeds,
-run folders, files that survive a kill or a full disk, and the worker pool. numpy only.
-"""
+run folders, files that survive a kill or a full disk, and the worker pool. numpy only."""
 import argparse
-import collections
 import contextlib
 import csv
 import errno
@@ -23,10 +21,10 @@ RUN = dict(task="jump_in_place", robot="springs", seed=1, obs_noise=True, random
            k_calf=None, spring_damping=None, workers=0, out="runs", run_dir="", resume=False, overwrite=False)
 HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run; run_dir may change on --resume
 HELP = dict(run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>_seed<seed>)", robot="springs | rigid",
-            seed="seeds every episode, direction and weight of the run", obs_noise="white observation noise (Sec. III-A)",
-            randomize="domain randomisation (Table II)", k_hip="[N m/rad] spring stiffness (springs robot; default: "
-            "springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]", spring_damping="[N m s/rad] c of every active "
-            "spring", workers="rollout processes (0: one per core)", out="parent of the default run folder",
+            seed="seeds every episode, direction and weight of the run", randomize="domain randomisation (Table II)",
+            obs_noise="white observation noise (Sec. III-A)", k_hip="[N m/rad] spring stiffness (springs robot; "
+            "default: springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]", spring_damping="[N m s/rad] c of every "
+            "active spring", workers="rollout processes (0: one per core)", out="parent of the default run folder",
             resume="continue the run folder's run (the same settings)", overwrite="replace the run folder's files")
 
 
@@ -87,7 +85,8 @@ def parse_args(argv, description, defaults, recipes, flags, help_=None):
         if key in flags:
             raise ValueError(f"--set {key}: {key} is a flag of its own, --{key.replace('_', '-')}")
         if key not in base or not text:
-            raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({', '.join(sorted(keys))}), not {item!r}")
+            raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({', '.join(sorted(keys))}), "
+                             f"not {item!r}")
         args[key] = set_value(key, text, type(base[key]))
     return settings(defaults, recipes, **args)
 
@@ -107,14 +106,12 @@ def run_config(cfg, **extra):
     return {k: v for k, v in vars(cfg).items() if k not in HOW_STARTED} | extra
 
 
-def main(script, run, errors=(ValueError, RuntimeError)):
+def main(script, run):
     """run() with SIGTERM as Ctrl-C (its `finally` blocks close the worker pool) and one line per error."""
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt
-    signal.signal(signal.SIGTERM, interrupt)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)  # raises KeyboardInterrupt
     try:
         run()
-    except errors as e:
+    except (ValueError, RuntimeError) as e:
         print(f"{script}: error: {str(e).splitlines()[0]}", file=sys.stderr)
         sys.exit(2)
     except KeyboardInterrupt:
@@ -122,10 +119,9 @@ def main(script, run, errors=(ValueError, RuntimeError)):
         sys.exit(130)
 
 
-# --- training seeds -------------------------------------------------------------------------------
-# Every seed a training run gives the world is a hash of (run seed, role, index, ...): 64 bits with
-# the top bit set. evaluate.py seeds its episodes with small integers (1000-1019, 5000-5049), so no
-# training or selection episode can ever replay an evaluation episode's noise or robot.
+# --- training seeds: a hash of (run seed, role, index, ...), 64 bits with the top bit set ----------
+# evaluate.py seeds its episodes with small integers (1000-1019, 5000-5049), so no training or
+# selection episode can ever replay an evaluation episode's noise or robot.
 ROLES = ("ars_train", "ars_eval", "ars_select", "ppo_rollout", "ppo_select", "ppo_learner")
 
 
@@ -135,15 +131,18 @@ def train_seed(seed, role, *index):
 
 
 # --- files that survive a kill and a full disk ----------------------------------------------------
-def write_error(e, path, kept="the last checkpoint is intact"):
+KEPT = "the last checkpoint is intact"  # what a learner's full-disk error adds
+
+
+def write_error(e, path, kept=KEPT):
     if e.errno == errno.ENOSPC:
         return RuntimeError(f"no space left on device while writing {path}" + (f"; {kept}" if kept else ""))
     return RuntimeError(f"cannot write {path}: {e.strerror}")
 
 
-def write_file(path, write, kept="the last checkpoint is intact"):
-    """write(f) into path + '.tmp', then rename: a kill leaves the old file or the new one. A
-    failure (a full disk) removes the temporary file and becomes one line that names the file."""
+def write_file(path, write, kept=KEPT):
+    """write(f) into path + '.tmp', then rename: a kill leaves the old file or the new one; a failure
+    removes the temporary file and becomes one line that names the file."""
     try:
         with open(path + ".tmp", "wb") as f:
             write(f)
@@ -156,7 +155,7 @@ def write_file(path, write, kept="the last checkpoint is intact"):
         raise
 
 
-def write_json(path, obj, kept="the last checkpoint is intact"):
+def write_json(path, obj, kept=KEPT):
     write_file(path, lambda f: f.write(json.dumps(obj, indent=1).encode()), kept)
 
 
@@ -186,28 +185,25 @@ def check_output(path):
     """An output's path, before any work: its folder exists and is writable, and it is no folder."""
     folder = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(folder):
-        raise ValueError(f"cannot write {path}: {folder} {'is not a folder' if os.path.exists(folder) else 'does not exist'}")
+        state = "is not a folder" if os.path.exists(folder) else "does not exist"
+        raise ValueError(f"cannot write {path}: {folder} {state}")
     if os.path.isdir(path) or not os.access(folder, os.W_OK):
-        raise ValueError(f"cannot write {path}: {'it is a folder' if os.path.isdir(path) else 'the folder is read-only'}")
+        state = "it is a folder" if os.path.isdir(path) else "the folder is read-only"
+        raise ValueError(f"cannot write {path}: {state}")
 
 
 def run_folder(cfg, stage):
-    """--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>; out (runs/ on a fresh clone) is made
-    when it is missing and its parent folder exists."""
-    if cfg.run_dir:
-        return cfg.run_dir
-    if not os.path.isdir(cfg.out):
+    """--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>; out is made if missing (its parent exists)."""
+    if not cfg.run_dir and not os.path.isdir(cfg.out):
         check_output(cfg.out)
         os.makedirs(cfg.out)
-    return os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
+    return cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
 
 
 def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
     """Make run_dir ready for a run of `config` (a dict). -> True if there is a checkpoint to resume.
-
-    --resume continues the run in run_dir (from the beginning if it has no checkpoint yet); its
-    settings must be the saved run's. Without --resume an existing run is refused unless
-    --overwrite, which replaces this script's files in the folder and nothing else."""
+    --resume continues run_dir's run (from the start without a checkpoint) under the same settings; else an
+    existing run is refused unless --overwrite, which replaces this script's files and nothing else."""
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         raise ValueError(f"run folder {run_dir} is a file")
     if not os.path.isdir(run_dir):
@@ -256,7 +252,6 @@ def _job(job):
 
 class WorkerPool:
     """n processes, each with its own world make_env(index); a job is answered with work(env, job).
-
     run() keeps n jobs in flight and returns the results in job order, so a run gives the same
     results for any number of workers. A worker that raises or dies stops the run with its error."""
 
@@ -267,7 +262,7 @@ class WorkerPool:
     def run(self, jobs, enough=None):
         """jobs: an iterable (endless if enough is given). enough(results) -> True stops handing out
         jobs; the shortest prefix of results for which it holds is returned."""
-        jobs, results, flying = iter(jobs), [], collections.deque()
+        jobs, results, flying = iter(jobs), [], []
         try:
             while True:
                 while len(flying) < self.n and (job := next(jobs, None)) is not None:
@@ -277,7 +272,7 @@ class WorkerPool:
                 error = flying[0].exception()  # waits for the oldest job
                 if error is not None and not isinstance(error, BrokenProcessPool):  # raised in the worker
                     raise RuntimeError(f"a worker failed: {type(error).__name__}: {error}")
-                results.append(flying.popleft().result())
+                results.append(flying.pop(0).result())
                 if enough is not None and enough(results):
                     for f in flying:  # handed out past what was enough: dropped
                         f.cancel()

@@ -1,65 +1,52 @@
-"""Reward terms of the paper (Sec. III-D, Tables III and IV; pronk and back-flip: Appendix B), pure
-numpy, one function per term.
+"""Reward terms of the paper (Sec. III-D, Tables III and IV; pronk and back-flip: Appendix B), pure numpy, one
+function per term. Every reward is a total plus a dict of its named terms, so each term can be logged and tested
+without PyBullet. The constants live in two tables, STAGE1 (Table III) and STAGE2 (Table IV).
 
-Every reward is a total plus a dict of its named terms, so each term can be logged and tested
-without PyBullet. The weights live in two tables, STAGE1 (Table III) and STAGE2 (Table IV); the
-rest of the project reads constants only from there.
-
-Kernel (Eq. (3)):  g(x) = a exp(-b |x|); stage 1's pitch and drift use a exp(-x^2 / b) instead, as the
-authors' code did (gauss_kernel).
-Normalisation (Eq. (4)):  h_n = clip(h_bar / h_max, 0, 1), d_n likewise. h_bar is the trunk's rise over its
-start height in stage 1 and its largest absolute height in stage 2.
-
-Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. (5)-(7)).
-Stage 2 is dense: r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12));
-here jump in place's r_d is paid once, at the first touchdown (see STAGE2).
+Kernel (Eq. (3)): g(x) = a exp(-b |x|); stage 1's pitch and drift use a exp(-x^2 / b), as the authors' code did.
+Normalisation (Eq. (4)): h_n = clip(h_bar / h_max, 0, 1), d_n likewise; h_bar is the trunk's rise over its start
+height in stage 1, its largest absolute height in stage 2.
+Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. (5)-(7)). Stage 2 is dense:
+r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12)); here jump in place's r_d
+is paid once, at the first touchdown (see STAGE2).
 """
 import math
 
 import numpy as np
 
-# --- Table III: stage-1 (ARS) constants ------------------------------------------------------
+# --- Table III: stage-1 (ARS) constants ----------------------------------------------------------
 STAGE1 = {
     "jump_in_place": dict(
         h_max=0.9,  # h_f [m] cap on the trunk's rise over its start height
         a_theta=0.3, b_theta=0.0225,  # pitch kernel a exp(-theta^2 / b) (authors' code; b = 0.15^2)
         a_d=0.05, b_d=0.05,  # drift kernel a exp(-d^2 / b) on the largest |x| reached [m]
-        c_h=0.7, b=0.1, q=0.08, m=0.064,
+        c_h=0.7, b=0.1, q=0.08, m=0.064,  # height weight c_h; bonus b, penalty q + m h_n (Eq. (6))
     ),
     "jump_forward": dict(
-        h_max=0.3,  # h_f [m]
-        a_theta=0.25, b_theta=0.0225,
-        d_max=1.3,  # d_f [m]
-        c_d=0.5,
+        h_max=0.3, a_theta=0.25, b_theta=0.0225, d_max=1.3, c_d=0.5,  # h_f [m], d_f [m], c_d weighs d_n
         c_h=0.25,  # Table III prints 25, a typo: the authors' code has 0.25 (25 swamps the rest)
-        b=0.1, q=0.08, m=0.096,
+        b=0.1, q=0.08, m=0.096,  # Eq. (7)'s bonus and penalty, on h_n + d_n
     ),
-}
-
-# --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) -----------
-STAGE1.update({
+    # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
     "pronk": dict(
-        # p_sj = w_h h_n + w_d d_n per jump: the authors' 0.3 min(apex, 0.45)/0.45 + 0.7 min(d, 0.6)/0.6
-        w_h=0.3, h_max=0.45, w_d=0.7, d_max=0.6,
-        good=0.7,  # a jump with p_sj >= good counts in c_j (authors)
-        # chosen here (the paper gives no values): weights of r_avg and of the total
-        a_theta=0.3, b_theta=0.0225, w_t=0.5, w_s=0.5, k=0.5,
-        w_avg=1.0, w_max=0.5, w_c=0.1, b=0.2,
+        # p_sj = w_h h_n + w_d d_n per jump: the authors' 0.3 min(apex, 0.45)/0.45 + 0.7 min(d, 0.6)/0.6 [m]
+        w_h=0.3, h_max=0.45, w_d=0.7, d_max=0.6, good=0.7,  # a jump with p_sj >= good counts in c_j (authors)
+        # chosen here (the paper gives no values): the weights of r_avg and of the total
+        a_theta=0.3, b_theta=0.0225, w_t=0.5, w_s=0.5, k=0.5, w_avg=1.0, w_max=0.5, w_c=0.1, b=0.2,
     ),
     "backflip": dict(
         # authors: h = clip(max z - 0.3, 0, 0.4) / 0.4, theta_n = max backward pitch / (2 pi),
         # R = 0.4 theta_n + 0.4 h + h theta_n + 0.2 without early termination
         z_ref=0.3, h_max=0.4, w_h=0.4, w_theta=0.4, w_h_theta=1.0, b=0.2,
     ),
-})
+}
 
-# Back-flip, changed here from the authors' (measured, see NOTES.md): their b = 0.2, paid to every
-# episode without early termination, scores a flip onto a knee 1.8 against a landed one's 2.0 (85 %
-# landed). The paper's "bonus if the episode ends successfully": b = 1.0, paid only when the flip
-# lands (go1_env's success), 95 %. Paid to every episode, b = 1.0 made standing still worth the most.
+# Back-flip, changed here from the authors' (measured, see NOTES.md): their b = 0.2, paid to every episode without
+# early termination, scores a flip onto a knee 1.8 against a landed one's 2.0 (85 % landed). The paper's "bonus if
+# the episode ends successfully": b = 1.0, paid only when the flip lands (go1_env's success), 95 %. Paid to every
+# episode, b = 1.0 made standing still worth the most.
 STAGE1["backflip"].update(b=1.0, b_landed_only=True)
 
-# --- Table IV: stage-2 (PPO) constants --------------------------------------------------------
+# --- Table IV: stage-2 (PPO) constants -----------------------------------------------------------
 STAGE2 = {
     "jump_in_place": dict(
         a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on absolute trunk height [m]
@@ -70,60 +57,50 @@ STAGE2 = {
         m=0.25,  # end penalty -m h_bar on early termination
     ),
     "jump_forward": dict(
-        a_h=6.5e-3, h_min=0.29, h_max=1.1,
-        a_c=1.2e-4, f_min=800.0,
+        a_h=6.5e-3, h_min=0.29, h_max=1.1, a_c=1.2e-4, f_min=800.0,
         k_d=1.52e-2, d_max=1.3,  # r_d = k_d d, d = forward travel clipped to [0, d_max] [m]
-        a_s=3e-3, b_s=0.1,
-        a_theta=4.2e-3, b_theta=26.0,
+        a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
         b=0.025,  # end bonus b (h_bar + d_bar) without early termination
     ),
-}
-
-
-# Jump in place, changed here from Table IV (a_h 0.01, h_min 0.29; measured, see NOTES.md): those
-# pay the standing robot (0.33 m) every step, 3.22 per episode against 2.57 for a 0.87 m jump, and
-# fine-tuning lowered the jump. h_min 0.45 clears the tallest stance (about 0.39 m), as the paper
-# says h_min should, and a_h 0.05 makes the stage-1 jump worth 1.3 more than standing (rigid 0.55).
-STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
-
-# Jump in place, changed here from Table IV (measured, see NOTES.md): r_d is paid once, at the first
-# touchdown, a_d exp(-b_d d) h_n with d = |x - x0| then and h_n the jump's height over h_min. Table
-# IV's (a_d 6.5e-4, b_d 40, every step) paid 0.02-0.04 per episode: seed 2 landed +0.25 m ahead. Paid
-# every step after the touchdown, it taught seed 1 to hop 7 cm at once and stand. With a_d 0.5, b_d 5
-# the rigid seed 2 still landed +0.47 m ahead (the kernel is flat there); a_d 1.0, b_d 2 left rigid
-# seed 1 at +0.30 m; a_d 3.0 held it to -0.01 m (springs +0.01 m, 1.29 m).
-STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=3.0, b_d=2.0)
-
-# Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every
-# step to the end, fine-tuning learnt three to ten short hops (first jump 0.33-0.56 m against stage
-# 1's 0.86 m). The task is one jump: d (in r_d and d_bar) is held at its value at the first touchdown.
-STAGE2["jump_forward"].update(d_until_landing=True)
-
-# Jump forward, changed here from Table IV (measured, see NOTES.md): r_h pays a_h = 0.02 (not 6.5e-3)
-# only over h_min = 0.45 m (0.29 m pays standing), and d_max = 2.0 m (1.3 m bound the paid travel).
-# Table IV's row: the springs jump stayed at 1.008 m (apex 0.60 m); this one 1.284 m (rigid 1.027 m).
-STAGE2["jump_forward"].update(a_h=0.02, h_min=0.45, d_max=2.0)
-
-STAGE2.update({
+    # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
     "pronk": dict(
         a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)
         a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
         a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
-        # r_j = w_j per landed jump with p_sj >= good (chosen here). w_j was 0.05 at first, and then
-        # a robot standing still for 6 s earned 6.6 and the stage-1 pronk 4.3 (measured): 1.0 per
-        # good jump makes the pronk worth more than standing
+        # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s). With w_j 0.05 at
+        # first, a robot standing still for 6 s earned 6.6 and the stage-1 pronk 4.3 (measured): 1.0 per good jump
+        # makes the pronk worth more than standing.
         w_j=1.0, l_j=0.5, good=0.5,
-        # p_sj itself is stage 1's (STAGE1["pronk"]: w_h, h_max, w_d, d_max)
     ),
     "backflip": dict(
         a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
         a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
         w_bonus=1.0,  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
     ),
-})
+}
+
+# Jump in place, changed here from Table IV (a_h 0.01, h_min 0.29; measured, see NOTES.md): those pay the standing
+# robot (0.33 m) every step, 3.22 per episode against 2.57 for a 0.87 m jump, and fine-tuning lowered the jump.
+# h_min 0.45 clears the tallest stance (about 0.39 m), as the paper says h_min should, and a_h 0.05 makes the
+# stage-1 jump worth 1.3 more than standing (rigid 0.55).
+STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
+# Jump in place, changed here from Table IV (measured, see NOTES.md): r_d is paid once, at the first touchdown,
+# a_d exp(-b_d d) h_n with d = |x - x0| then and h_n the jump's height over h_min. Table IV's (a_d 6.5e-4, b_d 40,
+# every step) paid 0.02-0.04 per episode: seed 2 landed +0.25 m ahead. Paid every step after the touchdown, it
+# taught seed 1 to hop 7 cm at once and stand. a_d 0.5, b_d 5 still let rigid seed 2 land +0.47 m ahead (the kernel
+# is flat there); a_d 1.0, b_d 2 left rigid seed 1 at +0.30 m; a_d 3.0 held it to -0.01 m (springs +0.01 m, 1.29 m).
+STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=3.0, b_d=2.0)
+# Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every step to the end,
+# fine-tuning learnt three to ten short hops (first jump 0.33-0.56 m against stage 1's 0.86 m). The task is one
+# jump: d (in r_d and d_bar) is held at its value at the first touchdown.
+STAGE2["jump_forward"].update(d_until_landing=True)
+# Jump forward, changed here from Table IV (measured, see NOTES.md): r_h pays a_h = 0.02 (not 6.5e-3) only over
+# h_min = 0.45 m (0.29 m pays standing), and d_max = 2.0 m (1.3 m bound the paid travel). Under Table IV's row the
+# springs jump stayed at 1.008 m (apex 0.60 m); under this one 1.284 m (rigid 1.027 m).
+STAGE2["jump_forward"].update(a_h=0.02, h_min=0.45, d_max=2.0)
 
 
-# --- shared helpers ---------------------------------------------------------------------------
+# --- shared helpers ------------------------------------------------------------------------------
 def kernel(x, a, b):
     """g(x) = a exp(-b |x|), Eq. (3)."""
     return a * math.exp(-b * abs(x))
@@ -139,7 +116,7 @@ def normalise(x, x_max):
     return min(max(x / x_max, 0.0), 1.0)
 
 
-# --- stage 1: sparse end-of-episode rewards ---------------------------------------------------
+# --- stage 1: sparse end-of-episode rewards ------------------------------------------------------
 def r_end_jip(h_n, theta_bar, d_bar, c):
     """[g_theta(theta_bar) + g_d(d) + c_h] h_n (Eq. (6))."""
     return (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"])
@@ -157,7 +134,7 @@ def r_end_jf(h_n, theta_bar, d_n, c):
 
 
 def r_bonus_jf(h_n, d_n, early, c):
-    """+b (h_n + d_n) without early termination, -(q + m (h_n + d_n)) otherwise."""
+    """+b (h_n + d_n) without early termination, -(q + m (h_n + d_n)) otherwise (Eq. (7))."""
     return -(c["q"] + c["m"] * (h_n + d_n)) if early else c["b"] * (h_n + d_n)
 
 
@@ -167,8 +144,8 @@ def p_single_jump(apex_rise, distance, c):
 
 
 def jump_entropy(p):
-    """S(p_j): entropy of the jump performances normalised to sum 1, divided by log n so that it
-    lies in [0, 1] (1 = every jump alike). 0 for fewer than two jumps or all-zero jumps."""
+    """S(p_j): entropy of the jump performances normalised to sum 1, over log n: in [0, 1], 1 if every jump is
+    alike; 0 for fewer than two jumps or all-zero jumps."""
     p = np.asarray(p, dtype=float)
     if p.size < 2 or p.sum() <= 0.0:
         return 0.0
@@ -178,20 +155,19 @@ def jump_entropy(p):
 
 
 def stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c):
-    """1r_pronk = w_avg r_avg + w_max p_max + w_c c_j + b, with
-    r_avg = p_avg [g_theta(theta_bar) + w_t t_n + w_s S(p_j) + k] (Appendix B-1)."""
+    """1r_pronk = w_avg r_avg + w_max p_max + w_c c_j + b, r_avg = p_avg [g_theta(theta_bar) + w_t t_n + w_s S(p_j) + k]
+    (Appendix B-1)."""
     p = [p_single_jump(h, d, c) for h, d in zip(apex_rises, jump_distances)]
     p_avg = float(np.mean(p)) if p else 0.0
     r_avg = p_avg * (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + c["w_t"] * t_n
                      + c["w_s"] * jump_entropy(p) + c["k"])
-    terms = {"r_avg": c["w_avg"] * r_avg, "r_max": c["w_max"] * (max(p) if p else 0.0),
-             "r_count": c["w_c"] * sum(pi >= c["good"] for pi in p), "r_bonus": 0.0 if early else c["b"]}
-    return terms
+    return {"r_avg": c["w_avg"] * r_avg, "r_max": c["w_max"] * (max(p) if p else 0.0),
+            "r_count": c["w_c"] * sum(pi >= c["good"] for pi in p), "r_bonus": 0.0 if early else c["b"]}
 
 
 def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
-    """1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h;
-    b without early termination, and with b_landed_only only if the flip landed."""
+    """1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h; b without early
+    termination, and with b_landed_only only if the flip landed."""
     h = normalise(max_z - c["z_ref"], c["h_max"])
     theta_n = normalise(back_pitch, 2 * math.pi)
     paid = not early and (landed or not c.get("b_landed_only"))
@@ -201,18 +177,15 @@ def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
 
 def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
                   max_z=0.0, back_pitch=0.0, landed=False, c=None):
-    """Sparse stage-1 reward at the episode's end: (total, terms). c: the constants (default
-    STAGE1[task]).
+    """Sparse stage-1 reward at the episode's end: (total, terms). c: the constants (default STAGE1[task]).
 
-    Pronk and back-flip also read: apex_rises, jump_distances (per counted jump [m]), t_n (episode
-    time / time limit), max_z [m], back_pitch (largest backward rotation [rad]) and landed (the
-    back-flip ended as a success).
-
-    rise      largest rise of the trunk over its start height [m] (h_bar)
-    theta_bar largest |pitch| over the episode [rad]
-    drift     largest horizontal distance from the start [m] (jump in place's d)
-    forward   largest forward travel of the trunk [m] (jump forward's d_bar)
-    early     True if the episode ended by early termination
+    rise       largest rise of the trunk over its start height [m] (h_bar)
+    theta_bar  largest |pitch| over the episode [rad]
+    drift      largest horizontal distance from the start [m] (jump in place's d)
+    forward    largest forward travel of the trunk [m] (jump forward's d_bar)
+    early      True if the episode ended by early termination
+    pronk: apex_rises, jump_distances per counted jump [m], t_n = episode time / time limit;
+    back-flip: max_z [m], back_pitch largest backward rotation [rad], landed: the flip ended as a success.
     """
     if task not in STAGE1:
         raise ValueError(f"no stage-1 reward for task {task!r}; known: {sorted(STAGE1)}")
@@ -232,7 +205,7 @@ def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), j
     return sum(terms.values()), terms
 
 
-# --- stage 2: dense per-step rewards (Eq. (8)-(12)) ---------------------------------------------
+# --- stage 2: dense per-step rewards (Eq. (8)-(12)) ----------------------------------------------
 def r_h(h, c):
     """Eq. (9): a_h h if h_min <= h <= h_max, else 0."""
     return c["a_h"] * h if c["h_min"] <= h <= c["h_max"] else 0.0
@@ -244,8 +217,8 @@ def r_c(f, c):
 
 
 def r_d_jip(d, h_bar, c):
-    """Eq. (11), jump in place: g_d(d), stay where you started; 0 where d is None. With d_at_touchdown
-    (changed here, see STAGE2) it is paid once, scaled by the jump's height over h_min."""
+    """Eq. (11), jump in place: g_d(d), stay where you started; 0 where d is None. With d_at_touchdown (changed
+    here, see STAGE2) it is paid once, scaled by the jump's height over h_min."""
     if d is None:
         return 0.0
     h_n = normalise(h_bar - c["h_min"], c["h_max"] - c["h_min"]) if c.get("d_at_touchdown") else 1.0
@@ -258,13 +231,12 @@ def r_d_jf(d, c):
 
 
 def r_s(delta_tau, c):
-    """g_s(|delta tau|) (the text after Eq. (11)): smooth torques; delta_tau (6,) torque change between
-    policy steps [N m]."""
+    """g_s(|delta tau|) (after Eq. (11)): smooth torques; delta_tau (6,) torque change between policy steps [N m]."""
     return kernel(float(np.linalg.norm(delta_tau)), c["a_s"], c["b_s"])
 
 
 def r_theta(theta, c):
-    """g_theta(theta) (the text after Eq. (11)): keep the trunk level."""
+    """g_theta(theta) (after Eq. (11)): keep the trunk level."""
     return kernel(theta, c["a_theta"], c["b_theta"])
 
 
@@ -298,15 +270,14 @@ def r_theta_backflip(back_pitch, c):
 
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
-    """Dense stage-2 reward of one policy step: (total, terms), Eq. (8). c: the constants
-    (default STAGE2[task]).
+    """Dense stage-2 reward of one policy step: (total, terms), Eq. (8). c: the constants (default STAGE2[task]).
 
-    h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal
-    distance from the start (None: not paid yet); forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
+    h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal distance from
+    the start (None: not paid yet); forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
     done: this is the last step; early: it ended by early termination; h_bar, d_bar: the episode's
-    largest height [m] and forward travel [m] so far. Pronk: energy [J] of the step and, on the
-    step a jump lands, landed_jumps = [(apex rise, distance), ...] of the episode so far.
-    Back-flip: back_pitch, max_back_pitch [rad] backward rotation now and its largest so far.
+    largest height [m] and forward travel [m] so far. Pronk: energy [J] of the step and, on the step
+    a jump lands, landed_jumps = [(apex rise, distance), ...] of the episode so far. Back-flip:
+    back_pitch, max_back_pitch [rad] backward rotation now and its largest so far.
     """
     if task not in STAGE2:
         raise ValueError(f"no stage-2 reward for task {task!r}; known: {sorted(STAGE2)}")
@@ -314,25 +285,21 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
     terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c)}
     if task == "backflip":  # Appendix B-2: no r_d; pitch rewarded, not penalised; the bonus of Eq. (17)
         terms["r_theta"] = r_theta_backflip(back_pitch, c)
-        theta_n = normalise(max_back_pitch, 2 * math.pi)
-        terms["r_bonus"] = (0.0 if early else c["w_bonus"] * h_bar * theta_n) if done else 0.0
-        return sum(terms.values()), terms
-    terms["r_theta"] = r_theta(theta, c)
-    if task == "pronk":  # not in the paper: Eq. (8) without r_d and r_bonus (one jump's terms), r_p and r_j added
-        terms["r_p"] = r_p(energy, c)
-        terms["r_j"] = 0.0 if landed_jumps is None else r_j(
-            [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps], c)
-        return sum(terms.values()), terms
-    if task == "jump_in_place":
-        terms["r_d"] = r_d_jip(drift, h_bar, c)
-        terms["r_bonus"] = r_bonus2_jip(h_bar, early, c) if done else 0.0
+        paid = done and not early
+        terms["r_bonus"] = c["w_bonus"] * h_bar * normalise(max_back_pitch, 2 * math.pi) if paid else 0.0
+    elif task == "pronk":  # not in the paper: Eq. (8) without r_d and r_bonus (one jump's terms), r_p and r_j added
+        p_jumps = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
+        terms |= {"r_theta": r_theta(theta, c), "r_p": r_p(energy, c), "r_j": r_j(p_jumps, c)}
+    elif task == "jump_in_place":
+        terms |= {"r_theta": r_theta(theta, c), "r_d": r_d_jip(drift, h_bar, c),
+                  "r_bonus": r_bonus2_jip(h_bar, early, c) if done else 0.0}
     else:
-        terms["r_d"] = r_d_jf(forward, c)
-        terms["r_bonus"] = r_bonus2_jf(h_bar, d_bar, early, c) if done else 0.0
+        terms |= {"r_theta": r_theta(theta, c), "r_d": r_d_jf(forward, c),
+                  "r_bonus": r_bonus2_jf(h_bar, d_bar, early, c) if done else 0.0}
     return sum(terms.values()), terms
 
 
-# --- warm start (Sec. II-B-2) -----------------------------------------------------------------
+# --- warm start (Sec. II-B-2) --------------------------------------------------------------------
 def r_imitation(a, a_ars, w_a, w_b):
     """r_ini = w_a exp(-w_b ||a - a_ars||^2): follow the stage-1 controller's action."""
     err = np.asarray(a, dtype=float) - np.asarray(a_ars, dtype=float)
