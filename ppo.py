@@ -46,12 +46,10 @@ torch.set_num_threads(1)
 
 
 # --- the recipe: one entry per task, the same for both robots and every seed --------------------
-# Not in the paper: behaviour cloning before the PPO phases, a small exploration std, the normaliser
-# frozen after the cloning (measured on the back-flip: moved by 50 k steps of the clone's own
-# rollouts, it took the clone from 60 % to 10 % flips), the best-scored network kept, and the early
-# stop. h_until_landing: r_h pays nothing once the first jump has landed (the rigid jump in place
-# otherwise learned a second jump after landing that crashed 80 % of the time). The paper's "batch size
-# 4096" (Sec. IV-A) is read as rollout_steps, the transitions of one update, cut in minibatches of 128.
+# Not in the paper: behaviour cloning before the PPO phases, a small exploration std, the best-scored network
+# kept, the early stop, and the normaliser frozen after the cloning (moved by 50 k steps of the clone's own
+# rollouts, it took the back-flip clone from 60 % to 10 % flips). h_until_landing: r_h pays nothing after the
+# first landing (else the rigid jump in place learned a second jump that crashed 80 % of the time).
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             imitation_steps=0, finetune_steps=2_000_000, freeze_norm=True, rollout_steps=4096, lr=2e-4,
             select_every=10, select_episodes=8, patience=15, critic_privileged=False, h_until_landing=True)
@@ -62,24 +60,22 @@ RECIPES = {
     # its clone stays above the imitation target: the whole imitation budget runs first
     "pronk": JUMP | dict(imitation_steps=1_000_000, finetune_steps=1_000_000, freeze_norm=False, select_every=0,
                          patience=0, critic_privileged=True, h_until_landing=False),
-    # the stage-1 flip fails under small action noise (0.01 -> 61 % landed, measured): cloned without
-    # noise in 15 longer rounds, the best-scored round kept, fine-tuned with std 0.01, lr 2e-5 and
-    # 16 k-step rollouts (lr 5e-5 or 2e-4: no flips after 1-3 updates), every update scored on 32
-    # episodes (with 16 it kept a 75 % update)
+    # the stage-1 flip fails under small action noise (0.01 -> 61 % landed): cloned without noise in 15
+    # longer rounds, the best round kept, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after
+    # 1-3 updates) and 16 k-step rollouts, every update scored on 32 episodes (with 16 it kept a 75 % one)
     "backflip": JUMP | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, bc_noise=0.0, bc_select=True,
                             log_std_init=-4.6, lr=2e-5, rollout_steps=16384, finetune_steps=600_000, select_every=1,
                             select_episodes=32, patience=10, critic_privileged=True, h_until_landing=False),
 }
 
 
-# Not in the recipes: PPO's own settings (the paper's Sec. IV-A gives gamma 0.999, the clip 0.1 and
-# the [64, 64] networks; gamma_imitation 0.9 is the authors' code's), and the imitation reward's scale
-# w_a and sharpness w_b [1 / action^2].
+# Not in the recipes: PPO's own settings (Sec. IV-A: gamma 0.999, clip 0.1, [64, 64] networks, "batch size 4096"
+# read as rollout_steps, cut here in minibatches of 128; gamma_imitation 0.9 is the authors' code's) and the
+# imitation reward's scale w_a and sharpness w_b [1 / action^2].
 PPO = dict(minibatch=128, epochs=10, gamma=0.999, gamma_imitation=0.9, gae_lambda=0.95, clip=0.1, vf_coef=0.5,
            max_grad_norm=0.5, imitation_target=0.1, w_a=0.1, w_b=2.0)
 DEFAULTS = common.RUN | dict(init="") | PPO
-HELP = dict(task="jump_in_place | jump_forward | pronk | backflip",
-            init="the stage-1 policy file to start from (required)")
+HELP = dict(task=" | ".join(RECIPES), init="the stage-1 policy file to start from (required)")
 FLAGS = ("task", "robot", "init", "seed", "obs_noise", "randomize", "k_hip", "k_thigh", "k_calf", "spring_damping",
          "workers", "out", "run_dir", "resume", "overwrite")
 
@@ -91,10 +87,9 @@ def config(**given):
 
 def check(cfg):
     """One sentence for the first bad setting."""
-    common.check_settings(cfg, ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip",
-                                "w_a", "w_b"),
-                          ("bc_steps", "bc_epochs", "bc_noise", "imitation_steps", "finetune_steps", "select_every",
-                           "patience", "workers"))
+    positive = ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip", "w_a", "w_b")
+    common.check_settings(cfg, positive, ("bc_steps", "bc_epochs", "bc_noise", "imitation_steps", "finetune_steps",
+                                          "select_every", "patience", "workers"))
     for bad, message in ((not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
                          (cfg.imitation_steps + cfg.finetune_steps <= 0, "the budget imitation_steps + finetune_steps "
                           "must be positive"),
@@ -141,9 +136,8 @@ def numpy_weights(net):
     return [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in net if isinstance(m, nn.Linear)]
 
 
-# Not in the paper: with critic_privileged the value network also gets the forward travel x - x0 [m],
-# the forward velocity [m/s] and the elapsed fraction of the episode, on which the value of a state
-# depends when r_d pays the travel (without them the critic cannot tell a long jump from a short one).
+# Not in the paper: critic_privileged also gives the value network the forward travel x - x0 [m], the forward
+# velocity [m/s] and the elapsed fraction of the episode, because V depends on them when r_d pays the travel.
 PRIVILEGED = 3
 
 
@@ -153,13 +147,12 @@ class RunningNorm:
     def __init__(self, dim, clip=10.0):
         self.n, self.mean, self.m2, self.clip = 0, np.zeros(dim), np.zeros(dim), clip
 
-    def update(self, x):  # Chan et al.'s merge of the batch's mean and squared deviations
+    def update(self, x):  # Chan et al.'s merge of a (non-empty) batch's mean and squared deviations
         x, n = np.asarray(x, dtype=float), self.n + len(x)
-        if len(x):
-            delta = x.mean(0) - self.mean
-            self.mean = self.mean + delta * len(x) / n
-            self.m2 = self.m2 + ((x - x.mean(0)) ** 2).sum(0) + delta ** 2 * self.n * len(x) / n
-            self.n = n
+        delta = x.mean(0) - self.mean
+        self.mean = self.mean + delta * len(x) / n
+        self.m2 = self.m2 + ((x - x.mean(0)) ** 2).sum(0) + delta ** 2 * self.n * len(x) / n
+        self.n = n
 
     @property
     def std(self):
@@ -173,8 +166,7 @@ class RunningNorm:
 def gae(rewards_, values, last_value, gamma, lam):
     """Advantages and returns of one whole episode (Schulman et al. 2016), arrays (T,). last_value
     is V(s_T) if the time limit truncated the episode, 0 if it ended early (a true end)."""
-    adv = np.zeros(len(rewards_))
-    next_adv, next_v = 0.0, last_value
+    adv, next_adv, next_v = np.zeros(len(rewards_)), 0.0, last_value
     for t in reversed(range(len(rewards_))):
         delta = rewards_[t] + gamma * next_v - values[t]  # TD error
         next_adv = delta + gamma * lam * next_adv
@@ -188,17 +180,29 @@ def ppo_loss(new_logp, old_logp, adv, clip):
     return -torch.min(ratio * adv, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * adv).mean()
 
 
+def minibatches(rng, n, size, epochs):
+    """Index tensors of `epochs` passes over n samples, each pass in a new random order."""
+    for _ in range(epochs):
+        perm = rng.permutation(n)
+        for i in range(0, n, size):
+            yield torch.as_tensor(perm[i:i + size])
+
+
 def early_stop(scores, patience):
     """The recipe's stopping rule: none of the last `patience` scores beats the best before them."""
     return bool(patience) and len(scores) > patience and max(scores[-patience:]) <= max(scores[:-patience])
 
 
 # --- rollouts: one whole episode per job -----------------------------------------------------------
-def stage2_env(c, seed=0):
+def stage2_env(c):
     """The training world of a config dict, for the workers and the scoring alike."""
     springs = SpringParams(**c["spring_params"]) if c["spring_params"] else None
-    return Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"], seed=seed, flight_flag=True,
+    return Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"], flight_flag=True,
                   reward_stage=2, randomize=c["randomize"], spring_params=springs, h_until_landing=c["h_until_landing"])
+
+
+EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")
+REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
 
 
 class RolloutWorker:
@@ -220,53 +224,48 @@ class RolloutWorker:
         """One episode. phase: imitation | finetune (the network acts), teacher (stage 1 acts: cloning
         data) or student (the network acts and stage 1 labels: DAgger)."""
         actor, critic, log_std, mean, std, phase, seed = job
-        rng = np.random.default_rng([seed, 2])  # action noise, apart from the world's two streams
-        std_a = np.exp(log_std)
+        rng, std_a = np.random.default_rng([seed, 2]), np.exp(log_std)  # action noise, apart from the world's streams
         obs, info = self.env.reset(seed=seed)
         self.teacher.reset()
-        keys = ("obs_raw", "obs", "critic_in", "actions", "a_ars", "logp", "values", "rewards", "imit_err")
-        out, ep_return, terms = {k: [] for k in keys}, 0.0, {}
-        while True:
+        keys = ("obs_raw", "obs", "critic_in", "actions", "a_ars", "logp", "values", "imit_err", "rewards")
+        steps, ep_return, terms, done = [], 0.0, {}, False  # steps: one tuple of `keys` per step
+        while not done:
             s = np.clip((obs - mean) / std, -10.0, 10.0)
             mu = mlp_forward(actor, s)
             a = mu + std_a * rng.standard_normal(ACT_DIM)
             logp = float(-0.5 * (((a - mu) / std_a) ** 2).sum() - np.log(std_a).sum()
                          - 0.5 * ACT_DIM * math.log(2 * math.pi))
             a_ars, landing = self.teacher.act(obs, info)  # what stage 1 would do here
-            if phase == "teacher":  # noise lets the data cover states just off stage 1's path (DART)
-                mu = a_ars.copy()
-                a = a_ars + self.c["bc_noise"] * rng.standard_normal(ACT_DIM)
-            elif phase == "student":
-                a = mu + self.c["bc_noise"] * rng.standard_normal(ACT_DIM)
-            a_env = np.clip(a, -1.0, 1.0)
-            c_in = self.critic_input(s, info)
+            if phase in ("teacher", "student"):  # noise lets the data cover states just off the path (DART)
+                a = (a_ars if phase == "teacher" else mu) + self.c["bc_noise"] * rng.standard_normal(ACT_DIM)
+            a_env, c_in = np.clip(a, -1.0, 1.0), self.critic_input(s, info)
             obs_next, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             r = rewards.r_imitation(a_env, a_ars, self.c["w_a"], self.c["w_b"]) if phase == "imitation" else r_env
-            for k, v in zip(keys, (obs, s, c_in, a, a_ars, logp, mlp_forward(critic, c_in)[0], r,
-                                   float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars)))):
-                out[k].append(v)
-            ep_return += r
+            steps.append((obs, s, c_in, a, a_ars, logp, mlp_forward(critic, c_in)[0],
+                          float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars)), r))
+            obs, ep_return = obs_next, ep_return + r
             for k, v in info["terms"].items():
                 terms[k] = terms.get(k, 0.0) + v
-            obs = obs_next
-            if terminated or truncated:
-                break
-        out = {k: np.array(v) for k, v in out.items()}
+            done = terminated or truncated
+        out = {k: np.array(v) for k, v in zip(keys, zip(*steps))}
         s = np.clip((obs - mean) / std, -10.0, 10.0)
         out["last_value"] = float(mlp_forward(critic, self.critic_input(s, info))[0]) if truncated else 0.0
-        m = info["metrics"]
-        out["episode"] = {"return": ep_return, "terms": terms, **{k: m[k] for k in EPISODE_METRICS}}
+        out["episode"] = {"return": ep_return, **{k: info["metrics"][k] for k in EPISODE_METRICS},
+                          **{k: terms.get(k, 0.0) for k in REWARD_TERMS}}
         return out
 
 
-EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")
-
-
-def collect(pool, model, norm, phase, n_steps, seeds):
-    """Whole episodes, in the order of `seeds`, until they hold at least n_steps transitions."""
+def collect(pool, model, norm, phase, n_steps, seed, *index):
+    """Whole episodes, seeded from (seed, *index, j) for j = 0, 1, ..., until they hold n_steps transitions."""
     net = (numpy_weights(model.actor), numpy_weights(model.critic), model.log_std.detach().numpy().copy(),
            norm.mean.copy(), norm.std.copy(), phase)
-    return pool.run((net + (s,) for s in seeds), enough=lambda eps: sum(len(e["rewards"]) for e in eps) >= n_steps)
+    jobs = (net + (common.train_seed(seed, "ppo_rollout", *index, j),) for j in itertools.count())
+    return pool.run(jobs, enough=lambda eps: sum(len(e["rewards"]) for e in eps) >= n_steps)
+
+
+def episode_means(parts):
+    """The mean over a rollout's episodes of each of their figures (return, metrics, reward terms)."""
+    return {k: float(np.mean([p["episode"][k] for p in parts])) for k in parts[0]["episode"]}
 
 
 def select_score(env, model, norm, seed, n_episodes):
@@ -277,38 +276,32 @@ def select_score(env, model, norm, seed, n_episodes):
 
 
 def behaviour_cloning(cfg, model, norm, pool, score=None):
-    """Not in the paper: supervised regression of the actor's mean onto the stage-1 actions, in
-    rounds (DAgger, Ross et al. 2011), each refitting on all data so far. Cloned alone, the network
-    crouches and jumps but lets a knee touch the ground; PPO then makes it land safely (measured on
-    jump in place with springs). With score(model, norm) (bc_select), the best-scored round's network
-    and normaliser are left in model and norm, and its score is returned: a refit can lose what the
-    round before had learnt (back-flip rounds 10-15 landed 58, 1, 75, 63, 30 and 25 % of the flips)."""
+    """Not in the paper: the actor's mean regressed onto the stage-1 actions in DAgger rounds (Ross et al. 2011),
+    each refitting on all data so far. Cloned alone, the network lets a knee touch the ground; PPO then makes it
+    land safely (measured: jump in place, springs). With score(model, norm) (bc_select) the best-scored round's network
+    and normaliser are kept and its score returned, because a refit can lose what the round before had learnt
+    (back-flip rounds 10-15 landed 58, 1, 75, 63, 30 and 25 % of the flips)."""
     t0, raws, targets, best = time.time(), [], [], None
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
-    per_round = math.ceil(cfg.bc_steps / cfg.bc_rounds)
     for k in range(cfg.bc_rounds):
-        seeds = (common.train_seed(cfg.seed, "ppo_rollout", 0, k, j) for j in itertools.count())
-        parts = collect(pool, model, norm, "teacher" if k == 0 else "student", per_round, seeds)
+        driver = "teacher" if k == 0 else "student"
+        parts = collect(pool, model, norm, driver, math.ceil(cfg.bc_steps / cfg.bc_rounds), cfg.seed, 0, k)
         rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 0, k))
         raws.append(np.concatenate([p["obs_raw"] for p in parts]))
         targets.append(np.concatenate([p["a_ars"] for p in parts]))
         norm.update(raws[-1])
         obs = torch.as_tensor(norm(np.concatenate(raws)), dtype=torch.float32)
         target = torch.as_tensor(np.concatenate(targets), dtype=torch.float32)
-        for epoch in range(cfg.bc_epochs):
-            perm = rng.permutation(obs.shape[0])
-            for i in range(0, len(perm), cfg.minibatch):
-                idx = torch.as_tensor(perm[i:i + cfg.minibatch])
-                loss = ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean()
-                bc_opt.zero_grad()
-                loss.backward()
-                bc_opt.step()
+        for idx in minibatches(rng, len(obs), cfg.minibatch, cfg.bc_epochs):
+            loss = ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean()
+            bc_opt.zero_grad()
+            loss.backward()
+            bc_opt.step()
         with torch.no_grad():
             err = (model.actor(obs).clamp(-1, 1) - target).norm(dim=-1).mean().item()
-        eps = [p["episode"] for p in parts]
+        drove = episode_means(parts)
         line = (f"behaviour cloning round {k + 1}/{cfg.bc_rounds}: {obs.shape[0]} steps, action error {err:.3f}, "
-                f"{'stage 1' if k == 0 else 'network'} drove: h {np.mean([e['max_height'] for e in eps]):.3f} m, "
-                f"ok {np.mean([e['success'] for e in eps]):.0%}")
+                f"{'stage 1' if k == 0 else 'network'} drove: h {drove['max_height']:.3f} m, ok {drove['success']:.0%}")
         if score is not None:
             s = score(model, norm)
             line += f", scored {s:.3f}"
@@ -324,45 +317,38 @@ def behaviour_cloning(cfg, model, norm, pool, score=None):
 
 
 def learn(cfg, model, opt, parts, gamma, update):
-    """One PPO update on a rollout; -> (pg losses, value losses)."""
-    advs, rets = zip(*(gae(p["rewards"], p["values"], p["last_value"], gamma, cfg.gae_lambda) for p in parts))
+    """One PPO update on a rollout; -> (mean pg loss, mean value loss)."""
+    for p in parts:  # each episode's own GAE, then normalised over the whole rollout
+        p["adv"], p["ret"] = gae(p["rewards"], p["values"], p["last_value"], gamma, cfg.gae_lambda)
     cat = lambda k: torch.as_tensor(np.concatenate([p[k] for p in parts]), dtype=torch.float32)  # noqa: E731
-    obs_b, crit_b, act_b, logp_b = cat("obs"), cat("critic_in"), cat("actions"), cat("logp")
-    adv_b = torch.as_tensor(np.concatenate(advs), dtype=torch.float32)
-    adv_b = (adv_b - adv_b.mean()) / (adv_b.std() + 1e-8)  # normalised over the whole rollout
-    ret_b = torch.as_tensor(np.concatenate(rets), dtype=torch.float32)
-    n = obs_b.shape[0]
+    obs_b, crit_b, act_b, logp_b, adv_b, ret_b = map(cat, ("obs", "critic_in", "actions", "logp", "adv", "ret"))
+    adv_b = (adv_b - adv_b.mean()) / (adv_b.std() + 1e-8)
     bad = f"at update {update}; the last good checkpoint is kept"
     if not (torch.isfinite(adv_b).all() and torch.isfinite(obs_b).all() and torch.isfinite(crit_b).all()):
         raise RuntimeError(f"non-finite rollout data {bad}")
     rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 1, update - 1))
     pg_losses, v_losses = [], []
-    for _ in range(cfg.epochs):
-        perm = rng.permutation(n)
-        for i in range(0, n, cfg.minibatch):
-            idx = torch.as_tensor(perm[i:i + cfg.minibatch])
-            pg = ppo_loss(model.dist(obs_b[idx]).log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
-            v = ((model.value(crit_b[idx]) - ret_b[idx]) ** 2).mean()
-            loss = pg + cfg.vf_coef * v
-            if not torch.isfinite(loss):
-                raise RuntimeError(f"learning produced a non-finite loss {bad}")
-            opt.zero_grad()
-            loss.backward()
-            nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
-            opt.step()
-            pg_losses.append(pg.item())
-            v_losses.append(v.item())
+    for idx in minibatches(rng, len(obs_b), cfg.minibatch, cfg.epochs):
+        pg = ppo_loss(model.dist(obs_b[idx]).log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
+        v = ((model.value(crit_b[idx]) - ret_b[idx]) ** 2).mean()
+        loss = pg + cfg.vf_coef * v
+        if not torch.isfinite(loss):
+            raise RuntimeError(f"learning produced a non-finite loss {bad}")
+        opt.zero_grad()
+        loss.backward()
+        nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
+        opt.step()
+        pg_losses.append(pg.item())
+        v_losses.append(v.item())
     with torch.no_grad():
         if not (all(torch.isfinite(p).all() for p in model.parameters())
                 and torch.isfinite(model.actor(obs_b)).all() and torch.isfinite(model.value(crit_b)).all()):
             raise RuntimeError(f"the update made the network non-finite {bad}")
-    return pg_losses, v_losses
+    return float(np.mean(pg_losses)), float(np.mean(v_losses))
 
 
-REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
 PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
-                   "max_height", "distance", "landing_force", "success", "episodes", "policy_std", "pg_loss", "v_loss",
-                   "learn_frac", "select_return"]
+                   *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
 
 
 def train(cfg):
@@ -396,10 +382,9 @@ def train(cfg):
 
     def save_checkpoint():
         st["wall_time"] = time.time() - t_start
-        ck = {"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
-              "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2)} | st
         buf = io.BytesIO()  # serialised in memory first: a full disk fails in write_file, which names the file
-        torch.save(ck, buf)
+        torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
+                    "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2)} | st, buf)
         common.write_file(path("checkpoint.pt"), lambda f: f.write(buf.getvalue()))
 
     def keep(score):  # policy.npz: the best-scored network so far (the latest before any scoring)
@@ -413,8 +398,8 @@ def train(cfg):
     def score(m, n):
         select_env[:] = select_env or [stage2_env(config)]
         return select_score(select_env[0], m, n, cfg.seed, cfg.select_episodes)
-    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, functools.partial(RolloutWorker, config, stage1_params),
-                             RolloutWorker.episode)
+    make_worker = functools.partial(RolloutWorker, config, stage1_params)
+    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, make_worker, RolloutWorker.episode)
     try:
         if cfg.bc_steps > 0 and not resuming:
             clone_score = behaviour_cloning(cfg, model, norm, pool, score=score if cfg.bc_select else None)
@@ -428,34 +413,29 @@ def train(cfg):
               f"select = the mean policy's score on {cfg.select_episodes} fixed episodes", flush=True)
         eta_t0, eta_steps0 = time.time(), st["env_steps"]  # the ETA of the PPO updates, not of the cloning
         while not early_stop(st["scores"], cfg.patience):
-            if st["phase_steps"] >= (cfg.imitation_steps if st["phase"] == "imitation" else cfg.finetune_steps):
-                if st["phase"] == "finetune":
-                    break
+            if st["phase"] == "imitation" and st["phase_steps"] >= cfg.imitation_steps:
                 st["phase"], st["phase_steps"] = "finetune", 0
-                continue
-            t0 = time.time()
-            seeds = (common.train_seed(cfg.seed, "ppo_rollout", 1, st["update"], j) for j in itertools.count())
-            phase = st["phase"]
-            parts = collect(pool, model, norm, phase, cfg.rollout_steps, seeds)
+            if st["phase"] == "finetune" and st["phase_steps"] >= cfg.finetune_steps:
+                break
+            t0, phase = time.time(), st["phase"]
+            parts = collect(pool, model, norm, phase, cfg.rollout_steps, cfg.seed, 1, st["update"])
             t_collect = time.time() - t0
             st["update"] += 1
-            pg_losses, v_losses = learn(cfg, model, opt, parts, cfg.gamma_imitation if phase == "imitation"
-                                        else cfg.gamma, st["update"])
+            pg_loss, v_loss = learn(cfg, model, opt, parts, cfg.gamma_imitation if phase == "imitation" else cfg.gamma,
+                                    st["update"])
             obs_raw = np.concatenate([p["obs_raw"] for p in parts])
             if not cfg.freeze_norm:
                 norm.update(obs_raw)
             st["env_steps"] += len(obs_raw)
             st["phase_steps"] += len(obs_raw)
             t_learn = time.time() - t0 - t_collect
-            eps = [p["episode"] for p in parts]
             imit_err = float(np.concatenate([p["imit_err"] for p in parts]).mean())
+            means = episode_means(parts)  # the return, the metrics and the reward terms
+            means["mean_return"] = means.pop("return")
             row = {"update": st["update"], "phase": phase, "env_steps": st["env_steps"],
-                   "wall_time": round(time.time() - t_start, 2), "imitation_error": imit_err, "episodes": len(eps),
-                   "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": float(np.mean(pg_losses)),
-                   "v_loss": float(np.mean(v_losses)), "learn_frac": t_learn / (t_learn + t_collect),
-                   "mean_return": float(np.mean([e["return"] for e in eps]))}
-            row |= {k: float(np.mean([e[k] for e in eps])) for k in EPISODE_METRICS}
-            row |= {k: float(np.mean([e["terms"].get(k, 0.0) for e in eps])) for k in REWARD_TERMS}
+                   "wall_time": round(time.time() - t_start, 2), "imitation_error": imit_err, "episodes": len(parts),
+                   "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": pg_loss, "v_loss": v_loss,
+                   "learn_frac": t_learn / (t_learn + t_collect), **means}
             selected = ""
             st["finetune_updates"] += phase == "finetune"
             if cfg.select_every and phase == "finetune" and (st["finetune_updates"] % cfg.select_every == 0
