@@ -44,7 +44,7 @@ from go1_env import ACT_DIM, OBS_DIM, Go1Env, Stage1Controller
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
               restarts=6, restart_frac=0.1)
 RECIPES = {
-    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # springs seeds 1 / 2: 0.88 / 0.81 m
+    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
     "jump_forward": SEARCH | dict(max_env_steps=1_800_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
     "backflip": SEARCH | dict(max_env_steps=1_800_000),

@@ -57,6 +57,8 @@ def print_table(report):
     print(f"{report['task']} / {report['robot']} / stage {report['stage']}: {len(report['episodes'])} episodes\n"
           f"max_height: the highest trunk height [m] (standing: {standing:.2f} m); distance: the first flight's travel "
           "from take-off to touchdown [m] (pronk: the episode's); landing_force [N]; rotation: the pitch turned [rad]; "
+          "jumps: flights of 50 ms or more that rise 2 cm (a bounce after the landing counts); success: no fall, "
+          "upright at the end, and a counted jump (jump in place, jump forward) or a whole flip (back-flip); "
           "return: the reward of the file's stage; std: the spread over the episodes")
     print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
     for key in SUMMARY_METRICS:

@@ -21,8 +21,8 @@ Episode metrics, measured every physics step (1 kHz), returned in info["metrics"
     landing_force  peak over the episode of total foot normal force / feet in contact [N] (f)
     rotation       total unwrapped pitch change [rad] (a back-flip gives about -2 pi)
     jumps          flights with all four feet off the ground for >= 50 ms in which the trunk rose >= 2 cm
-    success        no early termination and upright (trunk z . world z > 0.85) at the end; the two jumps also
-                   need a counted jump, the back-flip a backward rotation >= 2 pi - 0.35 rad
+    success        no early termination and upright (trunk z . world z > 0.85) at the end; jump_in_place and
+                   jump_forward also need a counted jump, the back-flip a backward rotation >= 2 pi - 0.35 rad
     apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
 """
 import contextlib

@@ -149,9 +149,15 @@ def results_md(data):
         v = sorted(values)
         return shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
 
-    lines = ["# Results", "", "Measured by `evaluate.py` on the policy files in this folder: 20 episodes with "
-             "observation noise on seeds 1000-1019, never used in training. Over training seeds: the median "
-             "and [min, max] of the seeds' episode means. Paper: Table I, ARS+DRL.", "",
+    runs = {(len(r["episodes"]), r["seed"]) for seeds in data.values() for e in seeds.values()
+            for r in (e["stage1"], e["stage2"]) if r}  # (episodes, first seed) of the nominal evaluations
+    how = "episodes with observation noise (how many, and from which seed, each evaluation file records)"
+    if len(runs) == 1:
+        n, first = runs.pop()
+        how = f"{n} episodes with observation noise on seeds {first}-{first + n - 1}"
+    lines = ["# Results", "", f"Measured by `evaluate.py` on the policy files in this folder: {how}, never used in "
+             "training. Over training seeds: the median and [min, max] of the seeds' episode means. Paper: Table I, "
+             "ARS+DRL.", "",
              "| motion | stage | seeds | max height [m] | distance [m] | landing force [N] | success | "
              "paper height | paper distance |", "|---|---|---|---|---|---|---|---|---|"]
     each, budget = [], []  # the rows of the tables of each seed and of the training budgets

@@ -139,7 +139,7 @@ def r_bonus_jf(h_n, d_n, early, c):
 
 
 def p_single_jump(apex_rise, distance, c):
-    """p_sj = w_h h_n + w_d d_n for one jump (Appendix B-1)."""
+    """Eq. (13): p_sj = w_h h_n + w_d d_n for one jump (Appendix B-1)."""
     return c["w_h"] * normalise(apex_rise, c["h_max"]) + c["w_d"] * normalise(distance, c["d_max"])
 
 
@@ -155,8 +155,8 @@ def jump_entropy(p):
 
 
 def stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c):
-    """1r_pronk = w_avg r_avg + w_max p_max + w_c c_j + b, r_avg = p_avg [g_theta(theta_bar) + w_t t_n + w_s S(p_j) + k]
-    (Appendix B-1)."""
+    """Eq. (14): 1r_pronk = w_avg r_avg + w_max p_max + w_c c_j + b, r_avg = p_avg [g_theta(theta_bar) + w_t t_n
+    + w_s S(p_j) + k] (Appendix B-1)."""
     p = [p_single_jump(h, d, c) for h, d in zip(apex_rises, jump_distances)]
     p_avg = float(np.mean(p)) if p else 0.0
     r_avg = p_avg * (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + c["w_t"] * t_n
@@ -166,8 +166,8 @@ def stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c):
 
 
 def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
-    """1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h; b without early
-    termination, and with b_landed_only only if the flip landed."""
+    """Eq. (16): 1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h; b without
+    early termination, and with b_landed_only only if the flip landed."""
     h = normalise(max_z - c["z_ref"], c["h_max"])
     theta_n = normalise(back_pitch, 2 * math.pi)
     paid = not early and (landed or not c.get("b_landed_only"))
