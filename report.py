@@ -144,20 +144,24 @@ def acceptance_md(data):
     return lines
 
 
+def evaluated(reports):
+    """'N episodes on seeds S-(S+N-1)' where the given evaluations agree on it, as their files record."""
+    runs = {(len(r["episodes"]), r["seed"]) for r in reports if r}
+    if len(runs) != 1:
+        return "episodes (how many, and from which seed, each evaluation file records)"
+    n, first = runs.pop()
+    return f"{n} episodes on seeds {first}-{first + n - 1}"
+
+
 def results_md(data):
     def spread(values, shown):  # 'median [min, max]' over seeds
         v = sorted(values)
         return shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
 
-    runs = {(len(r["episodes"]), r["seed"]) for seeds in data.values() for e in seeds.values()
-            for r in (e["stage1"], e["stage2"]) if r}  # (episodes, first seed) of the nominal evaluations
-    how = "episodes with observation noise (how many, and from which seed, each evaluation file records)"
-    if len(runs) == 1:
-        n, first = runs.pop()
-        how = f"{n} episodes with observation noise on seeds {first}-{first + n - 1}"
-    lines = ["# Results", "", f"Measured by `evaluate.py` on the policy files in this folder: {how}, never used in "
-             "training. Over training seeds: the median and [min, max] of the seeds' episode means. Paper: Table I, "
-             "ARS+DRL.", "",
+    nominal = evaluated([e[k] for seeds in data.values() for e in seeds.values() for k in ("stage1", "stage2")])
+    lines = ["# Results", "", f"Measured by `evaluate.py` on the policy files in this folder, with observation "
+             f"noise: {nominal}, seeds that training never uses. Over training seeds: the median and [min, max] of "
+             "the seeds' episode means. Paper: Table I, ARS+DRL.", "",
              "| motion | stage | seeds | max height [m] | distance [m] | landing force [N] | success | "
              "paper height | paper distance |", "|---|---|---|---|---|---|---|---|---|"]
     each, budget = [], []  # the rows of the tables of each seed and of the training budgets
@@ -193,19 +197,20 @@ def results_md(data):
             gain = f"{s[seed] / r[seed] - 1:+.1%}" if r[seed] > 0 else "-"
             lines.append(f"| {task} ({key.replace('_', ' ')}) | {seed} | {s[seed]:.3f} | {r[seed]:.3f} | {gain} |")
     lines += acceptance_md(data)
-    rand = []  # the paper's Fig. 7 policies of training seed 1 on randomised robots
+    rand, rand_reps = [], []  # the paper's Fig. 7 policies of training seed 1 on randomised robots
     for task in ("jump_in_place", "jump_forward"):
         for label, suffix, key in (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),
                                    ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2")):
             rep = ((data.get(f"{task}_springs{suffix}") or {}).get(1) or {}).get(key)
             if rep:
                 s = rep["summary"]
+                rand_reps.append(rep)
                 rand.append(f"| {task} | {label} | {s['success']['mean']:.0%} | {s['max_height']['mean']:.3f} | "
                             f"{s['distance']['mean']:.3f} |")
     if rand:
-        lines += ["", "Randomised robots (paper Table II ranges, a new robot every episode, 50 episodes on seeds "
-                  "5000-5049; Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal robot, "
-                  "ARS-r and ARS+DRL-r on randomised ones.", "",
+        lines += ["", "Randomised robots (paper Table II ranges, a new robot every episode, "
+                  f"{evaluated(rand_reps)}; Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal "
+                  "robot, ARS-r and ARS+DRL-r on randomised ones.", "",
                   "| motion | policy | success | max height [m] | distance [m] |", "|---|---|---|---|---|", *rand]
     lines += ["", "Training budget (environment steps and wall time of each run on a 2-core machine, one worker "
               "per run, two runs at a time; stage 2's steps leave out its behaviour cloning):", "",
