@@ -432,8 +432,9 @@ class Go1Env:
         obs[OBS_Q], obs[OBS_QDOT] = symmetric(self._q), symmetric(self._qd)
         if self.obs_noise:
             obs[:OBS_DIM] += self.rng.normal(0.0, OBS_NOISE_STD)
-        if self.flight_flag:  # pronk: b = airborne now. One jump: b latches at take-off (the selector's guard):
-            # as "airborne now", standing before and after the jump look alike (a network imitating stage 1 stood still)
+        # the flight flag b. Pronk: airborne now. One jump: latched at take-off (the selector's guard); read as
+        # "airborne now", standing before and after the jump looked alike, and a network imitating stage 1 stood still
+        if self.flight_flag:
             airborne = self.n_contact == 0
             self.took_off = self.took_off or (airborne and vel[2] > FLIGHT_MIN_HDOT)
             obs[OBS_FLIGHT] = float(airborne if self.task_name == "pronk" else self.took_off)

@@ -149,9 +149,10 @@ class RunningNorm:
 
     def update(self, x):  # Chan et al.'s merge of a (non-empty) batch's mean and squared deviations
         x, n = np.asarray(x, dtype=float), self.n + len(x)
-        delta = x.mean(0) - self.mean
+        b_mean = x.mean(0)
+        delta = b_mean - self.mean
         self.mean = self.mean + delta * len(x) / n
-        self.m2 = self.m2 + ((x - x.mean(0)) ** 2).sum(0) + delta ** 2 * self.n * len(x) / n
+        self.m2 = self.m2 + ((x - b_mean) ** 2).sum(0) + delta ** 2 * self.n * len(x) / n
         self.n = n
 
     @property

@@ -1775,7 +1775,8 @@ DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flig
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
     # every committed config of one task and stage agrees on every setting but the robot (its springs
-    # included), the seed and the file paths, the reward constants included; the springs robot is springs.py's own in every run
+    # included), the seed and the file paths, the reward constants included; the springs robot is
+    # springs.py's own in every run
     import glob
     robot_keys = {"robot", "spring_params", "k_hip", "k_thigh", "k_calf", "spring_damping"}
     groups = {}
