@@ -88,8 +88,9 @@ STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
 # a_d exp(-b_d d) h_n with d = |x - x0| then and h_n the jump's height over h_min. Table IV's (a_d 6.5e-4, b_d 40,
 # every step) paid 0.02-0.04 per episode: seed 2 landed +0.25 m ahead. Paid every step after the touchdown, it
 # taught seed 1 to hop 7 cm at once and stand. a_d 0.5, b_d 5 still let rigid seed 2 land +0.47 m ahead (the kernel
-# is flat there); a_d 1.0, b_d 2 left rigid seed 1 at +0.30 m; a_d 3.0 held it to -0.01 m (springs +0.01 m, 1.29 m).
-STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=3.0, b_d=2.0)
+# is flat there); a_d 1.0, b_d 2 left rigid seed 1 at +0.30 m; a_d 3.0, b_d 2 held it to -0.01 m but left rigid seed 3
+# at +0.31 m; b_d 5, steeper near the take-off point, brought that seed to +0.12 m and springs seed 2 from 85 % to 90 %.
+STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=3.0, b_d=5.0)
 # Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every step to the end,
 # fine-tuning learnt three to ten short hops (first jump 0.33-0.56 m against stage 1's 0.86 m). The task is one
 # jump: d (in r_d and d_bar) is held at its value at the first touchdown.

@@ -340,7 +340,7 @@ def test_stage2_terms_by_hand():
     assert rewards.r_c(900.0, c) == pytest.approx(-1.5e-4 * 900)
     assert rewards.r_c(700.0, c) == 0.0
     # a_d, b_d changed, paid once at the touchdown and scaled by the jump's height over h_min
-    assert rewards.r_d_jip(0.05, 1.2, c) == pytest.approx(3.0 * math.exp(-2 * 0.05) * (1.2 - 0.45) / (1.3 - 0.45))
+    assert rewards.r_d_jip(0.05, 1.2, c) == pytest.approx(3.0 * math.exp(-5 * 0.05) * (1.2 - 0.45) / (1.3 - 0.45))
     assert rewards.r_d_jip(0.0, 0.40, c) == 0.0 and rewards.r_d_jip(None, 1.2, c) == 0.0  # a hop; no touchdown
     dtau = np.array([3.0, 4.0, 0, 0, 0, 0])
     assert rewards.r_s(dtau, c) == pytest.approx(3e-3 * math.exp(-0.1 * 5.0))
