@@ -289,6 +289,7 @@ def main(argv=None):
     md = results_md(data) + "\n## Figures\n\n" + "\n".join(f"![{os.path.basename(p)}](figures/{os.path.basename(p)})"
                                                            for p in figs) + "\n"
     common.write_file(os.path.join(args.results_dir, "RESULTS.md"), lambda f: f.write(md.encode()), kept="")
+    print(next(block for block in md.split("\n\n") if block.startswith("| motion | stage |")))  # the side-by-side table
     print(f"wrote {args.results_dir}/RESULTS.md and {len(figs)} figures")
 
 

@@ -1,22 +1,21 @@
 #!/usr/bin/env bash
 # The chain: both stages of every motion from the recipes (RECIPES in ars.py and ppo.py), then the
-# evaluations and the report. Variables (see the README): SEEDS="1 2 3", MOTIONS (names as in
+# evaluations and the report. `bash run_all.sh quick` (or QUICK=1): the classroom run, jump in place
+# with both robots on smaller budgets. Variables (see the README): SEEDS="1 2 3", MOTIONS (names as in
 # results/), STAGES="stage1 stage2 rand eval report", SMOKE=1 (tiny budgets), DRY_RUN=1 (print the
-# training commands only), RUN (the run folder, runs/<date> by default), RESULTS_DIR ($RUN/results),
-# SLOTS (runs at a time, one per core). The same command with the same RUN continues a killed chain:
-# every run starts with --resume, and a result already in $RESULTS_DIR is not trained again.
+# training commands only), RUN (runs/<date> by default), RESULTS_DIR ($RUN/results), SLOTS (runs at a
+# time, one per core). The same command with the same RUN continues a killed chain.
 set -euo pipefail
 cd "$(dirname "$0")"
-
 die() { echo "run_all.sh: $*" >&2; exit 2; }
-SMOKE=${SMOKE:-0} DRY_RUN=${DRY_RUN:-0}
+SMOKE=${SMOKE:-0} DRY_RUN=${DRY_RUN:-0} QUICK=${QUICK:-0}
+case "${1-}" in quick) QUICK=1 ;; "") ;; *) die "unknown section '$1'; the one section is quick" ;; esac
+Q="0 0"  # the classroom run's budgets: stage 1's max_env_steps, stage 2's finetune_steps
+[ "$QUICK" != 1 ] || Q="900000 500000" MOTIONS=${MOTIONS:-"jump_in_place_springs jump_in_place_rigid"}
 set -f; seeds=(${SEEDS-1}); set +f  # split on spaces, no wildcards
 [ ${#seeds[@]} -gt 0 ] || die "SEEDS is empty; give positive integers, e.g. SEEDS=\"1 2 3\""
-for s in "${seeds[@]}"; do
-  [[ "$s" =~ ^[1-9][0-9]*$ ]] || die "SEEDS must be positive integers, got '$s'"
-  [[ " ${seen-} " != *" $s "* ]] || die "SEEDS names seed $s twice"
-  seen="${seen-} $s"
-done
+for s in "${seeds[@]}"; do [[ "$s" =~ ^[1-9][0-9]*$ ]] || die "SEEDS must be positive integers, got '$s'"
+  [[ " ${seen-} " != *" $s "* ]] || die "SEEDS names seed $s twice"; seen="${seen-} $s"; done
 SEEDS="${seeds[*]}" RUN=${RUN:-runs/$(date +%Y%m%d_%H%M%S)}
 RESULTS_DIR=${RESULTS_DIR:-$RUN/results} STAGES=${STAGES:-"stage1 stage2 eval report"} MOTIONS=${MOTIONS:-all}
 # the lines: task_robot, the longest first; the rigid back-flip is stage 1 only (the paper: "hardly realized")
@@ -29,6 +28,7 @@ for m in $MOTIONS; do
 done
 EVAL="--episodes 20 --seed 1000" RAND="--randomize --episodes 50 --seed 5000"  # seeds training never uses
 if [ "$SMOKE" = 1 ]; then EVAL="--episodes 1 --seed 1000" RAND="--randomize --episodes 1 --seed 5000"; fi
+[ "$QUICK" != 1 ] || RAND=""  # the classroom run: the nominal robot only
 if [ "$DRY_RUN" != 1 ]; then mkdir -p "$RUN/eval" "$RESULTS_DIR"; fi
 for s in $STAGES; do
   [[ " stage1 stage2 rand eval report " == *" $s "* ]] || die "unknown stage '$s'; choose from: stage1 stage2 rand eval report"
@@ -37,7 +37,6 @@ want() { [[ " $STAGES " == *" $1 "* ]]; }
 motion() { [ "$MOTIONS" = all ] || [[ " $MOTIONS " == *" ${1%_rand} "* ]]; }  # _rand goes with its motion
 t0=$SECONDS
 took() { echo "== $1 took $((SECONDS - t0)) s (the chain so far: $SECONDS s)"; t0=$SECONDS; }
-
 # --- at most $SLOTS runs at a time in the background, each waited for by its pid -----------------------
 SLOTS=${SLOTS:-$(nproc)} failed=0 pids=()
 reap() {  # forget the runs that ended; a failed one is remembered
@@ -70,16 +69,16 @@ finish() {  # finish N RUN_FOLDER OUT LOG: the run's files into the results, the
   copy "$2/progress.csv" "$3/stage$1_progress.csv" && copy "$2/config.json" "$3/stage$1_config.json" &&
     copy "$2/policy.npz" "$3/stage$1.npz" && echo "  $3 stage $1: $(tail -n 1 "$4")"
 }
-
 # --- training: `train N MOTION [flags]` runs stage N of a task_robot line for every seed -------------
 train() {
-  local n=$1 name=$2 line=${2%_rand} seed script=ars.py set=(--set max_env_steps=600,n_directions=2,n_top=1,select_episodes=2); shift 2
+  local n=$1 name=$2 line=${2%_rand} seed script=ars.py quick=(--set max_env_steps=${Q% *})
+  local set=(--set max_env_steps=600,n_directions=2,n_top=1,select_episodes=2); shift 2
   motion "$name" || return 0
   if [ "$n" = 2 ]; then
-    script=ppo.py
+    script=ppo.py quick=(--set finetune_steps=${Q#* })
     set=(--set bc_steps=400,bc_rounds=2,imitation_steps=512,finetune_steps=1024,rollout_steps=512,select_episodes=1)
   fi
-  [ "$SMOKE" = 1 ] || set=()
+  [ "$SMOKE" = 1 ] || { [ "$QUICK" = 1 ] && set=("${quick[@]}"); } || set=()
   for seed in $SEEDS; do
     local out="$RESULTS_DIR/$name/seed$seed" dir="$RUN/$name/seed$seed"
     if [ -f "$out/stage$n.npz" ]; then echo "= $out/stage$n.npz exists, skipping"; continue; fi
@@ -90,14 +89,16 @@ train() {
     launch "$dir/stage$n.log" "${cmd[@]}" --workers 1 --run-dir "$dir/stage$n" --resume "${set[@]}" "$@"
   done
 }
-minutes() {  # minutes N LINES...: about how long these runs' recipe budgets take here, $SLOTS at a time
+minutes() {  # minutes N LINES...: about how long these runs' budgets take here, $SLOTS at a time
   if [ "$SMOKE" = 1 ] || [ $# -le 1 ]; then echo 0; return; fi
   python -c 'import sys, ars, ppo
-slots, seeds, n, tasks = int(sys.argv[1]), int(sys.argv[2]), sys.argv[3], [l.rsplit("_", 1)[0] for l in sys.argv[4:]]
+slots, seeds, q1, q2, n, *lines = sys.argv[1:]
+quick = dict(max_env_steps=int(q1), finetune_steps=int(q2)) if int(q1) else {}  # the classroom run
 # measured here, two runs at a time: ARS about 1,300 environment steps/s per run, PPO about 950
-secs = [ars.RECIPES[t]["max_env_steps"] / 1300 if n == "1" else
-        sum(ppo.RECIPES[t][k] for k in ("bc_steps", "imitation_steps", "finetune_steps")) / 950 for t in tasks]
-print(round(seeds * sum(secs) / min(slots, len(tasks) * seeds) / 60))' "$SLOTS" "${#seeds[@]}" "$@"
+recipes = [(ars.RECIPES if n == "1" else ppo.RECIPES)[line.rsplit("_", 1)[0]] | quick for line in lines]
+secs = [r["max_env_steps"] / 1300 if n == "1" else (r["bc_steps"] + r["imitation_steps"] + r["finetune_steps"]) / 950
+        for r in recipes]
+print(round(int(seeds) * sum(secs) / min(int(slots), len(lines) * int(seeds)) / 60))' "$SLOTS" "${#seeds[@]}" $Q "$@"
 }
 chosen() { local line; for line in "$@"; do if motion "$line"; then echo "$line"; fi; done; }
 for n in 1 2; do
@@ -105,7 +106,7 @@ for n in 1 2; do
   lines=LINES$n chosen=($(chosen ${!lines})) later=0
   if [ "$n" = 1 ] && want stage2; then later=$(minutes 2 $(chosen $LINES2)); fi
   now=$(minutes "$n" "${chosen[@]}")
-  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, about $now min at the recipes' budgets" \
+  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, about $now min at the speeds measured here" \
     "(the chain's training: about $((now + later)) min left)"
   for line in "${chosen[@]}"; do train "$n" "$line"; done
   wait_runs
@@ -116,7 +117,6 @@ if want rand; then  # domain randomisation (Sec. IV-F, Table II): the task's rec
     wait_runs; done
   took rand
 fi
-
 # --- evaluation: 20 noisy episodes on unseen seeds; the springs jumps also on 50 random robots -------
 evaluate() {  # evaluate POLICY JSON [flags]: skipped where the JSON is newer than the policy
   if [ -f "$1" ] && [ ! "$2" -nt "$1" ]; then
@@ -127,12 +127,11 @@ if want eval; then
   for name in $(ls "$RESULTS_DIR" 2>/dev/null); do for seed in $SEEDS; do for stage in stage1.npz stage2.npz; do
     d="$RESULTS_DIR/$name/seed$seed" && motion "$name" || continue
     evaluate "$d/$stage" "$d/eval_${stage%.*}.json" $EVAL
-    [[ "$name" != jump_*_springs* ]] || evaluate "$d/$stage" "$d/eval_${stage%.*}_rand.json" $RAND
+    [[ -z "$RAND" || "$name" != jump_*_springs* ]] || evaluate "$d/$stage" "$d/eval_${stage%.*}_rand.json" $RAND
   done; done; done
   wait_runs
   took eval
 fi
-
 # --- report: RESULTS.md, figures, and a GIF per motion of its first seed's better stage ------------
 if want report; then
   [ "$DRY_RUN" = 1 ] || mkdir -p "$RESULTS_DIR/figures"

@@ -830,7 +830,32 @@ def test_run_all_smoke(tmp_path):
     assert not list(res.glob("*.tmp"))
 
 
-CHAIN_VARS = ("SEEDS", "MOTIONS", "STAGES", "RUN", "RESULTS_DIR", "SMOKE", "DRY_RUN", "SLOTS")
+def test_the_quick_section_writes_every_output_file(tmp_path):
+    # the classroom run: jump in place with both robots through both stages, their GIFs and the side-by-side table
+    env = {k: v for k, v in os.environ.items() if k not in CHAIN_VARS} | dict(SMOKE="1", RUN=str(tmp_path / "run"))
+    out = subprocess.run(["bash", "run_all.sh", "quick"], cwd=HERE, env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    res = tmp_path / "run" / "results"
+    assert sorted(p.name for p in res.iterdir()) == ["RESULTS.md", "figures", "jump_in_place_rigid",
+                                                     "jump_in_place_springs"]
+    for robot in ("springs", "rigid"):
+        seed1 = res / f"jump_in_place_{robot}" / "seed1"
+        assert sorted(p.name for p in seed1.iterdir()) == sorted(
+            f"{pre}{n}{post}" for n in (1, 2) for pre, post in (("stage", ".npz"), ("stage", "_config.json"),
+                                                                 ("stage", "_progress.csv"), ("eval_stage", ".json")))
+        assert (res / "figures" / f"jump_in_place_{robot}.gif").stat().st_size > 0
+        row = rf"^\| jump_in_place_{robot} \| 2 \| 1 \| [0-9.]+ \| [-0-9.]+ \| \d+ \| \d+% \|"  # printed
+        assert re.search(row, out.stdout, re.M)
+    # without SMOKE the same section trains on the classroom budgets, and only these two lines
+    out = _chain(DRY_RUN="1", RUN="runs/never-made", QUICK="1")
+    cmds = [line for line in out.stdout.splitlines() if line.startswith("+ python")]
+    assert len(cmds) == 4 and all("--task jump_in_place" in c for c in cmds)
+    assert sum("--set max_env_steps=900000 " in c for c in cmds) == 2
+    assert sum("--set finetune_steps=500000 " in c for c in cmds) == 2
+
+
+CHAIN_VARS = ("SEEDS", "MOTIONS", "STAGES", "RUN", "RESULTS_DIR", "SMOKE", "DRY_RUN", "SLOTS", "QUICK")
 
 
 def _chain(**env):
