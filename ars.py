@@ -44,8 +44,10 @@ from go1_env import ACT_DIM, OBS_DIM, Go1Env, Stage1Controller
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
               restarts=6, restart_frac=0.1)
 RECIPES = {
-    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),  # seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
-    "jump_forward": SEARCH | dict(max_env_steps=1_800_000),
+    # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m (after stage 2 0.947 m), on
+    # 3 M 0.758 m (1.117 m); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
+    "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),
+    "jump_forward": SEARCH | dict(max_env_steps=3_000_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
     "backflip": SEARCH | dict(max_env_steps=1_800_000),
 }

@@ -1801,7 +1801,7 @@ DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flig
 def test_the_committed_runs_of_a_task_share_one_recipe():
     # every committed config of one task and stage agrees on every setting but the robot (its springs
     # included), the seed and the file paths, the reward constants included; the springs robot is
-    # springs.py's own in every run
+    # springs.py's own in every run; and what they agree on is today's recipe and reward table
     import glob
     robot_keys = {"robot", "spring_params", "k_hip", "k_thigh", "k_calf", "spring_damping"}
     groups = {}
@@ -1812,6 +1812,12 @@ def test_the_committed_runs_of_a_task_share_one_recipe():
         for key, value in DELETED_SETTINGS.items():  # a run from before an option went: it had today's behaviour
             assert c.pop(key, value) == value, (path, key)
         setting = {k: v for k, v in c.items() if k not in robot_keys | {"seed", "run_dir", "init"}}
+        import ppo
+        learner, table = (ars, rewards.STAGE1) if c["stage"] == 1 else (ppo, rewards.STAGE2)
+        recipe = vars(learner.config(task=c["task"]))
+        recipe = {k: v for k, v in recipe.items() if k not in set(common.RUN) | {"init"}}
+        assert {k: c[k] for k in recipe} == recipe, path
+        assert c["rewards"] == table[c["task"]], path
         groups.setdefault((c["task"], c["randomize"], os.path.basename(path)), []).append((path, setting))
     assert groups, "no committed recipe runs"
     for key, runs in groups.items():
