@@ -65,26 +65,49 @@ def print_table(report):
         print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
 
 
-def compare(groups, episodes=20, seed=1000, **kw):
-    """Groups of policy files, one setting each on different training seeds -> lines: each group's median [min, max]
-    of the files' episode means, then each later group's paired difference from the first (files paired in order)."""
+def compare(groups, episodes=20, seed=1000, labels=None, **kw):
+    """Groups of policy files, one setting each on different training seeds -> (lines: each group's median [min, max]
+    of the files' episode means, then each later group's paired difference from the first (files paired in order);
+    the files' summaries, a list per group)."""
     if len(groups) < 2 or any(not g for g in groups):
         raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
     if any(len(g) != len(groups[0]) for g in groups):
         raise ValueError(f"the groups have {', '.join(str(len(g)) for g in groups)} files: a paired difference "
                          "needs one file per training seed in each")
+    labels = labels or [f"group {i + 1}" for i in range(len(groups))]
+    if len(labels) != len(groups):
+        raise ValueError(f"--labels names {len(labels)} groups, --compare gives {len(groups)}")
     means = [[evaluate(path, episodes, seed, **kw)["summary"] for path in group] for group in groups]
-    lines = [f"{'':16s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit, _ in COMPARED)]
+    lines = [f"{'':22s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit, _ in COMPARED)]
 
     def row(label, values):  # values: per metric, one number per file
         cells = [f"{np.median(v):+.{d}f}" + (f" [{min(v):+.{d}f}, {max(v):+.{d}f}]" if len(v) > 1 else "")
                  for v, (_, _, d) in zip(values, COMPARED)]
-        lines.append(f"{label:16s}" + "".join(f"{c:>26s}" for c in cells))
-    for i, group in enumerate(means):
-        row(f"group {i + 1} ({len(group)})", [[m[k]["mean"] for m in group] for k, _, _ in COMPARED])
-    for i, group in enumerate(means[1:], 2):
-        row(f"group {i} - 1", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)] for k, _, _ in COMPARED])
-    return lines
+        lines.append(f"{label:22s}" + "".join(f"{c:>26s}" for c in cells))
+    for label, group in zip(labels, means):
+        row(f"{label} ({len(group)})", [[m[k]["mean"] for m in group] for k, _, _ in COMPARED])
+    for label, group in zip(labels[1:], means[1:]):
+        row(f"{label} - {labels[0]}", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)]
+                                       for k, _, _ in COMPARED])
+    return lines, means
+
+
+def plot_compare(path, labels, means):
+    """Each compared metric over the groups: a dot per policy file (training seed), a line through the medians."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(1, len(COMPARED), figsize=(3.2 * len(COMPARED), 3))
+    for ax, (key, unit, _) in zip(axes, COMPARED):
+        values = [[m[key]["mean"] for m in group] for group in means]
+        for i, v in enumerate(values):
+            ax.plot([i] * len(v), v, "o", color="tab:blue", alpha=0.6)
+        ax.plot(range(len(values)), [np.median(v) for v in values], "-", color="tab:orange", label="median")
+        ax.set(xticks=range(len(labels)), title=key.replace("_", " ") + unit)
+        ax.set_xticklabels(labels, fontsize=7)
+    axes[0].legend(fontsize=7)
+    common.write_file(path, lambda f: fig.savefig(f, format="png", dpi=90, bbox_inches="tight"), kept="")
+    plt.close(fig)
 
 
 def render_gif(path, policy_path, seed=1000, strip="", springs=None):
@@ -147,9 +170,20 @@ def run(args):
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be positive, got {args.episodes}")
     if args.compare:
-        lines = compare([[p for p in g.split(",") if p] for g in args.compare], args.episodes, args.seed, **kw)
+        groups = [[p for p in g.split(",") if p] for g in args.compare]
+        labels = args.labels.split(",") if args.labels else [f"group {i + 1}" for i in range(len(groups))]
+        for path in filter(None, (args.json, args.plot)):
+            common.check_output(path)
+        lines, means = compare(groups, args.episodes, args.seed, labels, **kw)
         print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
-        return print("\n".join(lines))
+        print("\n".join(lines))
+        if args.json:
+            common.write_json(args.json, {"episodes": args.episodes, "seed": args.seed, "randomize": args.randomize,
+                                          "groups": [{"label": lb, "files": g, "summaries": m}
+                                                     for lb, g, m in zip(labels, groups, means)]}, kept="")
+        if args.plot:
+            plot_compare(args.plot, labels, means)
+        return
     if not args.policy:
         raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
     if args.strip and not args.gif:
@@ -174,6 +208,8 @@ def main(argv=None):
     parser.add_argument("policy", nargs="?", help="policy file")
     parser.add_argument("--compare", nargs="+", metavar="A,B,...", help="groups of policy files (comma-separated, "
                         "one per training seed): medians over each group and the paired differences from the first")
+    parser.add_argument("--labels", default="", help="with --compare: the groups' names, comma-separated")
+    parser.add_argument("--plot", default="", help="with --compare: a PNG of each metric over the groups")
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")

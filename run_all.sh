@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The chain: both stages of every motion from the recipes (RECIPES in ars.py and ppo.py), then the
 # evaluations and the report. `bash run_all.sh quick` (or QUICK=1): the classroom run, jump in place
-# with both robots on smaller budgets. Variables (see the README): SEEDS="1 2 3", MOTIONS (names as in
+# with both robots on smaller budgets; `bash run_all.sh exercises`: exercises.sh. Variables (see the README): SEEDS="1 2 3", MOTIONS (names as in
 # results/), STAGES="stage1 stage2 rand eval report", SMOKE=1 (tiny budgets), DRY_RUN=1 (print the
 # training commands only), RUN (runs/<date> by default), RESULTS_DIR ($RUN/results), SLOTS (runs at a
 # time, one per core). The same command with the same RUN continues a killed chain.
@@ -9,7 +9,8 @@ set -euo pipefail
 cd "$(dirname "$0")"
 die() { echo "run_all.sh: $*" >&2; exit 2; }
 SMOKE=${SMOKE:-0} DRY_RUN=${DRY_RUN:-0} QUICK=${QUICK:-0}
-case "${1-}" in quick) QUICK=1 ;; "") ;; *) die "unknown section '$1'; the one section is quick" ;; esac
+case "${1-}" in quick) QUICK=1 ;; exercises) exec bash exercises.sh ;; "") ;;
+  *) die "unknown section '$1'; the sections are quick and exercises (EXERCISES.md)" ;; esac
 Q="0 0"  # the classroom run's budgets: stage 1's max_env_steps, stage 2's finetune_steps
 [ "$QUICK" != 1 ] || Q="900000 500000" MOTIONS=${MOTIONS:-"jump_in_place_springs jump_in_place_rigid"}
 set -f; seeds=(${SEEDS-1}); set +f  # split on spaces, no wildcards

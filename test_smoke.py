@@ -855,6 +855,31 @@ def test_the_quick_section_writes_every_output_file(tmp_path):
     assert sum("--set finetune_steps=500000 " in c for c in cmds) == 2
 
 
+def test_the_exercises_section_writes_every_output_file(tmp_path):
+    # every exercise of EXERCISES.md trains its settings and writes its comparison (one seed, tiny budgets)
+    env = {k: v for k, v in os.environ.items() if k not in CHAIN_VARS + ("EXERCISES", "OUT")}
+    env |= dict(SMOKE="1", SEEDS="1", RUN=str(tmp_path / "run"), OUT=str(tmp_path / "out"))
+    out = subprocess.run(["bash", "run_all.sh", "exercises"], cwd=HERE, env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
+    names = {"springs": ["springs", "rigid"], "calf_stiffness": ["k_calf 15", "k_calf 30", "k_calf 45"],
+             "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"]}
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(names)
+    for name, labels in names.items():
+        saved = json.load(open(tmp_path / "out" / name / "compare.json"))
+        assert [g["label"] for g in saved["groups"]] == labels and saved["randomize"] == (name == "randomised")
+        assert (tmp_path / "out" / name / "compare.png").stat().st_size > 0
+    k45 = go1_env.load_policy(str(tmp_path / "run" / "calf_stiffness" / "k_calf_45_seed1" / "policy.npz"))[1]
+    assert k45["config"]["spring_params"]["k_calf"] == 45.0  # the setting is recorded with its run
+    # a second run trains nothing again
+    again = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="springs"),
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "0 runs to train" in again.stdout, again.stdout + again.stderr
+    bad = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="springs bogus"),
+                         capture_output=True, text=True, timeout=60)
+    assert bad.returncode == 2 and bad.stderr.startswith("exercises.sh: unknown exercise 'bogus'")
+
+
 CHAIN_VARS = ("SEEDS", "MOTIONS", "STAGES", "RUN", "RESULTS_DIR", "SMOKE", "DRY_RUN", "SLOTS", "QUICK")
 
 
@@ -1785,14 +1810,32 @@ def test_compare_reports_medians_and_paired_differences():
     a = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_springs", "jump_forward_springs", "backflip_springs")]
     b = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_rigid", "jump_forward_rigid", "backflip_rigid")]
     h = {f: evaluate.evaluate(f, 1)["summary"]["max_height"]["mean"] for f in a + b}
-    lines = evaluate.compare([a, b], episodes=1)
-    assert len(lines) == 4 and lines[1].startswith("group 1 (3)") and lines[3].startswith("group 2 - 1")
+    lines, means = evaluate.compare([a, b], episodes=1)
+    assert len(lines) == 4 and lines[1].startswith("group 1 (3)") and lines[3].startswith("group 2 - group 1")
+    assert [m["max_height"]["mean"] for m in means[1]] == [h[f] for f in b]
     diffs = [h[y] - h[x] for x, y in zip(a, b)]
-    assert lines[3].split()[4:7] == [f"{np.median(diffs):+.3f}", f"[{min(diffs):+.3f},", f"{max(diffs):+.3f}]"]
+    assert lines[3].split()[5:8] == [f"{np.median(diffs):+.3f}", f"[{min(diffs):+.3f},", f"{max(diffs):+.3f}]"]
     assert lines[2].split()[3] == f"{np.median([h[f] for f in b]):+.3f}"
     assert np.median(diffs) != np.mean(diffs)
     with pytest.raises(ValueError, match="one file per training seed"):
         evaluate.compare([a, b[:1]], episodes=1)
+    with pytest.raises(ValueError, match="names 1 groups"):
+        evaluate.compare([a, b], episodes=1, labels=["k 30"])
+
+
+def test_compare_writes_its_json_and_figure(tmp_path, capsys):
+    import evaluate
+    p = os.path.join(HERE, "results", "per_line")
+    a, b = (os.path.join(p, f"jump_in_place_{robot}", "stage1.npz") for robot in ("springs", "rigid"))
+    out, fig = str(tmp_path / "c.json"), str(tmp_path / "c.png")
+    evaluate.main(["--compare", a, b, "--labels", "springs,rigid", "--episodes", "1", "--json", out, "--plot", fig])
+    printed = capsys.readouterr().out.splitlines()
+    assert printed[2].startswith("springs (1)") and printed[4].startswith("rigid - springs")
+    saved = json.load(open(out))
+    assert [g["label"] for g in saved["groups"]] == ["springs", "rigid"] and saved["groups"][1]["files"] == [b]
+    h = saved["groups"][1]["summaries"][0]["max_height"]["mean"]
+    assert h == evaluate.evaluate(b, 1)["summary"]["max_height"]["mean"]
+    assert open(fig, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 
 
 DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0}

@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# The exercises of EXERCISES.md; `bash run_all.sh exercises` runs them. Each trains its settings on training
+# seeds 1-3, with the task's recipe on a smaller budget, then compares them with `evaluate.py --compare` into
+# results/exercises/<name>/compare.json and compare.png. Variables: EXERCISES (names, default all), SEEDS,
+# SMOKE=1 (tiny budgets), RUN (runs/exercises; the same RUN continues a killed run), OUT, SLOTS (one per core).
+set -euo pipefail
+cd "$(dirname "$0")"
+die() { echo "exercises.sh: $*" >&2; exit 2; }
+ALL="springs calf_stiffness randomised warm_start"
+EXERCISES=${EXERCISES:-$ALL} SEEDS=${SEEDS:-"1 2 3"} RUN=${RUN:-runs/exercises} OUT=${OUT:-results/exercises}
+SLOTS=${SLOTS:-$(nproc)}
+for e in $EXERCISES; do [[ " $ALL " == *" $e "* ]] || die "unknown exercise '$e'; choose from: $ALL"; done
+for s in $SEEDS; do [[ "$s" =~ ^[1-9][0-9]*$ ]] || die "SEEDS must be positive integers, got '$s'"; done
+# the budgets: stage 1 on 0.5 M steps (about 6 min a run here), stage 2 on 0.3 M fine-tuning steps
+S1=max_env_steps=500000 S2=finetune_steps=300000 EVAL="--episodes 20 --seed 1000"
+if [ "${SMOKE:-0}" = 1 ]; then
+  S1=max_env_steps=600,n_directions=2,n_top=1,select_episodes=2 EVAL="--episodes 1 --seed 1000"
+  S2=bc_steps=400,bc_rounds=2,finetune_steps=1024,rollout_steps=512,select_episodes=1
+fi
+
+jobs=() compares=()  # the training commands not yet done; one evaluate.py --compare per exercise
+setting() {  # setting EXERCISE LABEL SCRIPT ARGS...: one setting, trained on every seed (SEED in ARGS: the seed)
+  local ex=$1 label=$2 script=$3 seed files=(); shift 3
+  mkdir -p "$RUN/$ex"
+  for seed in $SEEDS; do
+    local dir="$RUN/$ex/${label// /_}_seed$seed"
+    files+=("$dir/policy.npz")
+    [ -f "$dir/done" ] || jobs+=("$(printf '%q ' python "$script" --seed "$seed" "${@//SEED/$seed}" --workers 1 \
+      --run-dir "$dir" --resume) > $dir.log 2>&1 && touch $dir/done || { echo '! failed, see $dir.log'; exit 1; }")
+  done
+  group+=("$(IFS=,; echo "${files[*]}")") names+=("$label")
+}
+compare() {  # compare EXERCISE [evaluate.py flags]: the exercise's settings side by side over the seeds
+  mkdir -p "$OUT/$1"
+  compares+=("python evaluate.py --compare ${group[*]} --labels '$(IFS=,; echo "${names[*]}")' $EVAL ${*:2} \
+--json $OUT/$1/compare.json --plot $OUT/$1/compare.png")
+  group=() names=()
+}
+group=() names=()
+for ex in $EXERCISES; do
+  case $ex in
+    springs)  # the paper's claim: springs jump higher
+      for robot in springs rigid; do setting $ex "$robot" ars.py --task jump_in_place --robot $robot --set $S1; done
+      compare $ex ;;
+    calf_stiffness)  # the calf spring's k against the jump's height (springs.py: 30 N m/rad)
+      for k in 15 30 45; do setting $ex "k_calf $k" ars.py --task jump_in_place --k-calf $k --set $S1; done
+      compare $ex ;;
+    randomised)  # Fig. 7: trained on the nominal robot or on random ones (Table II), both tried on random ones
+      setting $ex nominal ars.py --task jump_in_place --set $S1
+      setting $ex randomised ars.py --task jump_in_place --randomize --set $S1
+      compare $ex --randomize ;;
+    warm_start)  # stage 2 with and without the behaviour cloning, from the committed stage-1 files
+      init=results/jump_in_place_springs/seedSEED/stage1.npz
+      setting $ex cloned ppo.py --task jump_in_place --init $init --set $S2
+      setting $ex "not cloned" ppo.py --task jump_in_place --init $init --set "$S2,bc_steps=0,freeze_norm=false"
+      compare $ex ;;
+  esac
+done
+echo "== exercises: $EXERCISES, seeds $SEEDS: ${#jobs[@]} runs to train, $SLOTS at a time"
+if [ ${#jobs[@]} -gt 0 ]; then printf '%s\n' "${jobs[@]}" | xargs -d '\n' -P "$SLOTS" -I{} bash -c {}; fi
+for c in "${compares[@]}"; do echo "+ $c"; eval "$c"; done
+echo "done: $OUT"
