@@ -42,7 +42,7 @@ from go1_env import ACT_DIM, OBS_DIM, Go1Env, Stage1Controller
 # max_env_steps [env steps]: one search's outcome depends much on its seed (jump forward with
 # springs: 0.19 m to 0.86 m over seeds), and its score after 0.3 M steps already ranks the seeds.
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
-              restarts=6, restart_frac=0.1)
+              restarts=6, restart_frac=0.1, low_pass=True, selector=True)  # the last two: Sec. II-C's controller
 RECIPES = {
     # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m (after stage 2 0.947 m), on
     # 3 M 0.758 m (1.117 m); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
@@ -119,10 +119,10 @@ def ars_update(theta, deltas, r_plus, r_minus, n_top, step_size):
 
 
 # --- rollouts in the worker processes --------------------------------------------------------------
-def rollout(env, job):
+def rollout(env, job, switches):
     """One episode of (params, seed); its return, steps, observation statistics and metrics."""
     params, seed = job
-    controller = Stage1Controller(params, env.home_action, env.task_name)
+    controller = Stage1Controller(params, env.home_action, env.task_name, **switches)
     obs, info = env.reset(seed=seed)
     controller.reset()
     total, steps, s_sum, s_sq = 0.0, 0, np.zeros(OBS_DIM), np.zeros(OBS_DIM)
@@ -229,7 +229,8 @@ def train(cfg):
           f"{cfg.eval_episodes} noisy episodes: height = highest trunk height (standing: "
           f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success; select = the score on "
           f"{cfg.select_episodes} fixed episodes, the best kept", flush=True)
-    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, functools.partial(make_env, cfg), rollout)
+    work = functools.partial(rollout, switches=go1_env.stage1_switches(vars(cfg)))
+    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, functools.partial(make_env, cfg), work)
     t_start = time.time() - wall_offset
     try:
         while env_steps < cfg.max_env_steps:

@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 die() { echo "exercises.sh: $*" >&2; exit 2; }
-ALL="springs calf_stiffness randomised warm_start"
+ALL="springs calf_stiffness stage1_controller randomised warm_start reward_gaming"
 EXERCISES=${EXERCISES:-$ALL} SEEDS=${SEEDS:-"1 2 3"} RUN=${RUN:-runs/exercises} OUT=${OUT:-results/exercises}
 SLOTS=${SLOTS:-$(nproc)}
 for e in $EXERCISES; do [[ " $ALL " == *" $e "* ]] || die "unknown exercise '$e'; choose from: $ALL"; done
@@ -19,13 +19,13 @@ if [ "${SMOKE:-0}" = 1 ]; then
 fi
 
 jobs=() compares=()  # the training commands not yet done; one evaluate.py --compare per exercise
-setting() {  # setting EXERCISE LABEL SCRIPT ARGS...: one setting, trained on every seed (SEED in ARGS: the seed)
-  local ex=$1 label=$2 script=$3 seed files=(); shift 3
+setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting, trained on every seed (SEED in them: the seed)
+  local ex=$1 label=$2 seed files=(); shift 2
   mkdir -p "$RUN/$ex"
   for seed in $SEEDS; do
     local dir="$RUN/$ex/${label// /_}_seed$seed"
     files+=("$dir/policy.npz")
-    [ -f "$dir/done" ] || jobs+=("$(printf '%q ' python "$script" --seed "$seed" "${@//SEED/$seed}" --workers 1 \
+    [ -f "$dir/done" ] || jobs+=("$(printf '%q ' python "${@//SEED/$seed}" --seed "$seed" --workers 1 \
       --run-dir "$dir" --resume) > $dir.log 2>&1 && touch $dir/done || { echo '! failed, see $dir.log'; exit 1; }")
   done
   group+=("$(IFS=,; echo "${files[*]}")") names+=("$label")
@@ -45,6 +45,11 @@ for ex in $EXERCISES; do
     calf_stiffness)  # the calf spring's k against the jump's height (springs.py: 30 N m/rad)
       for k in 15 30 45; do setting $ex "k_calf $k" ars.py --task jump_in_place --k-calf $k --set $S1; done
       compare $ex ;;
+    stage1_controller)  # Sec. II-C: the stage-1 policy without its 3 Hz filter, or without the behaviour selector
+      setting $ex "filter and selector" ars.py --task jump_in_place --set $S1
+      setting $ex "no filter" ars.py --task jump_in_place --set "$S1,low_pass=false"
+      setting $ex "no selector" ars.py --task jump_in_place --set "$S1,selector=false"
+      compare $ex ;;
     randomised)  # Fig. 7: trained on the nominal robot or on random ones (Table II), both tried on random ones
       setting $ex nominal ars.py --task jump_in_place --set $S1
       setting $ex randomised ars.py --task jump_in_place --randomize --set $S1
@@ -53,6 +58,12 @@ for ex in $EXERCISES; do
       init=results/jump_in_place_springs/seedSEED/stage1.npz
       setting $ex cloned ppo.py --task jump_in_place --init $init --set $S2
       setting $ex "not cloned" ppo.py --task jump_in_place --init $init --set "$S2,bc_steps=0,freeze_norm=false"
+      compare $ex ;;
+    reward_gaming)  # jump forward's stage-2 travel paid to the episode's end, not to the first landing (rewards.py)
+      init=results/jump_forward_springs/seedSEED/stage1.npz
+      setting $ex "to the landing" ppo.py --task jump_forward --init $init --set $S2
+      setting $ex "to the end" -c 'import ppo, rewards; rewards.STAGE2["jump_forward"]["d_until_landing"] = False; ppo.main()' \
+        --task jump_forward --init $init --set $S2
       compare $ex ;;
   esac
 done

@@ -540,11 +540,14 @@ class Stage1Controller:
                action until the apex, hdot <= 0; back-flip: BACKFLIP_TUCK until BACKFLIP_TUCK_UNTIL turned)
       landing  from hdot < 0 and a foot touching: the homing pose to the end, soft gains but for the back-flip
                (the pronk goes straight back to take-off instead, the filter restarted at the homing action)
+    low_pass=False or selector=False (the exercises' settings, not the paper's) leaves out the filter, or lets
+    the policy act throughout with normal gains.
     """
 
-    def __init__(self, params, home_action, task):
+    def __init__(self, params, home_action, task, low_pass=True, selector=True):
         check_task(task)
         self.params, self.home, self.task = params, np.asarray(home_action, dtype=float), task
+        self.low_pass, self.selector = low_pass, selector
         self.filter = LowPassFilter(self.home)
         self.reset()
 
@@ -563,8 +566,9 @@ class Stage1Controller:
             self.phase = "takeoff" if self.task == "pronk" else "landing"
             if self.task == "pronk":
                 self.filter.reset(self.home)
-        if self.phase == "takeoff":
-            self.last_takeoff = self.filter(stage1_action(self.params, obs))
+        if self.phase == "takeoff" or not self.selector:
+            a = stage1_action(self.params, obs)
+            self.last_takeoff = self.filter(a) if self.low_pass else a
             return self.last_takeoff, False
         if self.phase == "flight":
             if self.task == "pronk":
@@ -646,10 +650,15 @@ def load_policy(path, task=None, robot=None, stage=None):
     return arrays, meta
 
 
+def stage1_switches(config):
+    """The stage-1 controller's low_pass and selector settings of a stage-1 config (files without them: both on)."""
+    return {k: bool(config.get(k, True)) for k in ("low_pass", "selector")}
+
+
 def policy_controller(arrays, meta, env):
     """A policy file's controller in env: stage 1's policy with its filter and selector, or stage 2's network."""
     if meta["stage"] == 1:
-        return Stage1Controller(arrays, env.home_action, meta["task"])
+        return Stage1Controller(arrays, env.home_action, meta["task"], **stage1_switches(meta["config"]))
     layers = [(arrays[f"W{i}"], arrays[f"b{i}"]) for i in range(sum(k[0] == "W" for k in arrays))]
     return NetworkController(layers, arrays["obs_mean"], arrays["obs_std"])
 

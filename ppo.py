@@ -209,9 +209,11 @@ REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episod
 class RolloutWorker:
     """One world and its stage-1 controller (the imitation target and the cloning teacher)."""
 
-    def __init__(self, c, stage1_params, index=0):  # every episode is reset with its own seed: index seeds nothing
+    def __init__(self, c, stage1_params, index=0, switches=None):
+        """switches: the stage-1 file's low_pass and selector. Each episode is reset with its own seed: index seeds
+        nothing."""
         self.c, self.env = c, stage2_env(c)
-        self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"])
+        self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"], **(switches or {}))
 
     def close(self):
         self.env.close()
@@ -399,7 +401,8 @@ def train(cfg):
     def score(m, n):
         select_env[:] = select_env or [stage2_env(config)]
         return select_score(select_env[0], m, n, cfg.seed, cfg.select_episodes)
-    make_worker = functools.partial(RolloutWorker, config, stage1_params)
+    make_worker = functools.partial(RolloutWorker, config, stage1_params,
+                                    switches=go1_env.stage1_switches(stage1_meta["config"]))
     pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, make_worker, RolloutWorker.episode)
     try:
         if cfg.bc_steps > 0 and not resuming:

@@ -493,6 +493,14 @@ def test_behaviour_selector_phases():
     a, landing = flip.act(obs, turned)
     assert a == pytest.approx(home) and not landing
 
+    # the exercises' settings: no filter (the policy's own action), no selector (the policy acts in the air too)
+    raw = go1_env.Stage1Controller(params, home, "jump_in_place", low_pass=False)
+    assert raw.act(obs, stand)[0] == pytest.approx(np.full(6, 0.5))
+    alone, f = go1_env.Stage1Controller(params, home, "jump_in_place", selector=False), go1_env.LowPassFilter(home)
+    for info in (stand, rising, touch, rising):
+        a, landing = alone.act(obs, info)
+        assert not landing and a == pytest.approx(f(np.full(6, 0.5)))
+
 
 def _ars_args(tmp_path, *extra):
     return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2", "--n-top", "1",
@@ -863,7 +871,9 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
                          timeout=600)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     names = {"springs": ["springs", "rigid"], "calf_stiffness": ["k_calf 15", "k_calf 30", "k_calf 45"],
-             "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"]}
+             "stage1_controller": ["filter and selector", "no filter", "no selector"],
+             "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"],
+             "reward_gaming": ["to the landing", "to the end"]}
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(names)
     for name, labels in names.items():
         saved = json.load(open(tmp_path / "out" / name / "compare.json"))
@@ -871,6 +881,12 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
         assert (tmp_path / "out" / name / "compare.png").stat().st_size > 0
     k45 = go1_env.load_policy(str(tmp_path / "run" / "calf_stiffness" / "k_calf_45_seed1" / "policy.npz"))[1]
     assert k45["config"]["spring_params"]["k_calf"] == 45.0  # the setting is recorded with its run
+    run = tmp_path / "run"
+    assert not go1_env.load_policy(str(run / "stage1_controller" / "no_filter_seed1" / "policy.npz"))[1]["config"][
+        "low_pass"]
+    paid = [json.load(open(run / "reward_gaming" / f"{n}_seed1" / "config.json"))["rewards"]["d_until_landing"]
+            for n in ("to_the_landing", "to_the_end")]
+    assert paid == [True, False]
     # a second run trains nothing again
     again = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="springs"),
                            capture_output=True, text=True, timeout=300)
@@ -1839,6 +1855,7 @@ def test_compare_writes_its_json_and_figure(tmp_path, capsys):
 
 
 DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0}
+ADDED_SETTINGS = {1: {"low_pass": True, "selector": True}, 2: {}}  # a run from before a setting came: its value then
 
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
@@ -1854,6 +1871,7 @@ def test_the_committed_runs_of_a_task_share_one_recipe():
             assert c["spring_params"] == dataclasses.asdict(SpringParams()), path
         for key, value in DELETED_SETTINGS.items():  # a run from before an option went: it had today's behaviour
             assert c.pop(key, value) == value, (path, key)
+        c = ADDED_SETTINGS[c["stage"]] | c
         setting = {k: v for k, v in c.items() if k not in robot_keys | {"seed", "run_dir", "init"}}
         import ppo
         learner, table = (ars, rewards.STAGE1) if c["stage"] == 1 else (ppo, rewards.STAGE2)
