@@ -17,7 +17,8 @@ import common
 import go1_env
 
 SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps", "success", "return")
-COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force", " [N]", 0), ("success", "", 2))
+COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force", " [N]", 0), ("jumps", "", 1),
+            ("success", "", 2))
 GIF_FPS, GIF_SIZE = 25, (320, 240)
 
 
@@ -29,7 +30,8 @@ def policy_env(path, springs=None, **kw):
         print(f"note: {note}", file=sys.stderr)
     stage, until_landing = meta["stage"], bool(meta["config"].get("h_until_landing"))
     env = go1_env.Go1Env(meta["task"], springs=params is not None, spring_params=params, flight_flag=stage == 2,
-                         reward_stage=stage, h_until_landing=stage == 2 and until_landing, **kw)
+                         reward_stage=stage, h_until_landing=stage == 2 and until_landing,
+                         reward_c=meta["config"].get("rewards"), **kw)  # the return: of the rewards it trained on
     return meta, env, go1_env.policy_controller(arrays, meta, env)
 
 
@@ -78,12 +80,13 @@ def compare(groups, episodes=20, seed=1000, labels=None, **kw):
     if len(labels) != len(groups):
         raise ValueError(f"--labels names {len(labels)} groups, --compare gives {len(groups)}")
     means = [[evaluate(path, episodes, seed, **kw)["summary"] for path in group] for group in groups]
-    lines = [f"{'':22s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit, _ in COMPARED)]
+    width = max(len(label) for label in labels) * 2 + 4  # "B - A" fits
+    lines = [f"{'':{width}s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit, _ in COMPARED)]
 
     def row(label, values):  # values: per metric, one number per file
         cells = [f"{np.median(v):+.{d}f}" + (f" [{min(v):+.{d}f}, {max(v):+.{d}f}]" if len(v) > 1 else "")
                  for v, (_, _, d) in zip(values, COMPARED)]
-        lines.append(f"{label:22s}" + "".join(f"{c:>26s}" for c in cells))
+        lines.append(f"{label:{width}s}" + "".join(f"{c:>26s}" for c in cells))
     for label, group in zip(labels, means):
         row(f"{label} ({len(group)})", [[m[k]["mean"] for m in group] for k, _, _ in COMPARED])
     for label, group in zip(labels[1:], means[1:]):
@@ -186,6 +189,8 @@ def run(args):
         return
     if not args.policy:
         raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
+    if args.labels or args.plot:
+        raise ValueError("--labels and --plot come with --compare")
     if args.strip and not args.gif:
         raise ValueError("--strip comes with --gif (the strip is made from the GIF's frames)")
     for path in filter(None, (args.json, args.gif, args.strip)):

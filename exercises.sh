@@ -2,13 +2,15 @@
 # The exercises of EXERCISES.md; `bash run_all.sh exercises` runs them. Each trains its settings on training
 # seeds 1-3, with the task's recipe on a smaller budget, then compares them with `evaluate.py --compare` into
 # results/exercises/<name>/compare.json and compare.png. Variables: EXERCISES (names, default all), SEEDS,
-# SMOKE=1 (tiny budgets), RUN (runs/exercises; the same RUN continues a killed run), OUT, SLOTS (one per core).
+# SMOKE=1 (tiny budgets, in runs/exercises_smoke), RUN (runs/exercises: the same RUN continues a killed run, and
+# a run finished with the same settings is not trained again), OUT, SLOTS (runs at a time, one per core).
 set -euo pipefail
 cd "$(dirname "$0")"
 die() { echo "exercises.sh: $*" >&2; exit 2; }
 ALL="springs calf_stiffness stage1_controller randomised warm_start reward_gaming"
-EXERCISES=${EXERCISES:-$ALL} SEEDS=${SEEDS:-"1 2 3"} RUN=${RUN:-runs/exercises} OUT=${OUT:-results/exercises}
-SLOTS=${SLOTS:-$(nproc)}
+SMOKE=${SMOKE:-0} EXERCISES=${EXERCISES:-$ALL} SEEDS=${SEEDS:-"1 2 3"} SLOTS=${SLOTS:-$(nproc)}
+if [ "$SMOKE" = 1 ]; then RUN=${RUN:-runs/exercises_smoke}; OUT=${OUT:-$RUN/results}; fi  # apart from real runs
+RUN=${RUN:-runs/exercises} OUT=${OUT:-results/exercises}
 for e in $EXERCISES; do [[ " $ALL " == *" $e "* ]] || die "unknown exercise '$e'; choose from: $ALL"; done
 for s in $SEEDS; do [[ "$s" =~ ^[1-9][0-9]*$ ]] || die "SEEDS must be positive integers, got '$s'"; done
 # the budgets: stage 1 on 0.5 M steps (about 6 min a run here), stage 2 on 0.3 M fine-tuning steps
@@ -18,25 +20,27 @@ if [ "${SMOKE:-0}" = 1 ]; then
   S2=bc_steps=400,bc_rounds=2,finetune_steps=1024,rollout_steps=512,select_episodes=1
 fi
 
-jobs=() compares=()  # the training commands not yet done; one evaluate.py --compare per exercise
-setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting, trained on every seed (SEED in them: the seed)
-  local ex=$1 label=$2 seed files=(); shift 2
+jobs=() compares=() needs=() group=() names=() dones=()  # the runs to train; per exercise its comparison
+setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting on every seed (@SEED@ in the arguments: the seed)
+  local ex=$1 label=$2 seed dir cmd q; shift 2
   mkdir -p "$RUN/$ex"
   for seed in $SEEDS; do
-    local dir="$RUN/$ex/${label// /_}_seed$seed"
-    files+=("$dir/policy.npz")
-    [ -f "$dir/done" ] || jobs+=("$(printf '%q ' python "${@//SEED/$seed}" --seed "$seed" --workers 1 \
-      --run-dir "$dir" --resume) > $dir.log 2>&1 && touch $dir/done || { echo '! failed, see $dir.log'; exit 1; }")
+    dir="$RUN/$ex/${label// /_}_seed$seed"
+    cmd=$(printf '%q ' python "${@//@SEED@/$seed}" --seed "$seed" --workers 1 --run-dir "$dir" --resume)
+    group+=("$dir/policy.npz") dones+=("$dir/done") q=$(printf %q "$dir")
+    [ "$(cat "$dir/done" 2>/dev/null)" != "$cmd" ] || continue  # done, with these settings
+    jobs+=("rm -f $q/done; $cmd >> $q.log 2>&1 && echo $(printf %q "$cmd") > $q/done || echo '! failed:' $q.log")
   done
-  group+=("$(IFS=,; echo "${files[*]}")") names+=("$label")
+  names+=("$label")
 }
 compare() {  # compare EXERCISE [evaluate.py flags]: the exercise's settings side by side over the seeds
-  mkdir -p "$OUT/$1"
-  compares+=("python evaluate.py --compare ${group[*]} --labels '$(IFS=,; echo "${names[*]}")' $EVAL ${*:2} \
---json $OUT/$1/compare.json --plot $OUT/$1/compare.png")
-  group=() names=()
+  local ex=$1 groups=() i n=$(echo $SEEDS | wc -w); shift
+  for ((i = 0; i < ${#group[@]}; i += n)); do groups+=("$(IFS=,; echo "${group[*]:i:n}")"); done
+  mkdir -p "$OUT/$ex"
+  compares+=("$(printf '%q ' python evaluate.py --compare "${groups[@]}" --labels "$(IFS=,; echo "${names[*]}")" \
+    $EVAL "$@" --json "$OUT/$ex/compare.json" --plot "$OUT/$ex/compare.png")")
+  needs+=("$(printf '%q ' "${dones[@]}")") group=() names=() dones=()
 }
-group=() names=()
 for ex in $EXERCISES; do
   case $ex in
     springs)  # the paper's claim: springs jump higher
@@ -55,19 +59,25 @@ for ex in $EXERCISES; do
       setting $ex randomised ars.py --task jump_in_place --randomize --set $S1
       compare $ex --randomize ;;
     warm_start)  # stage 2 with and without the behaviour cloning, from the committed stage-1 files
-      init=results/jump_in_place_springs/seedSEED/stage1.npz
+      init=results/jump_in_place_springs/seed@SEED@/stage1.npz
       setting $ex cloned ppo.py --task jump_in_place --init $init --set $S2
       setting $ex "not cloned" ppo.py --task jump_in_place --init $init --set "$S2,bc_steps=0,freeze_norm=false"
       compare $ex ;;
     reward_gaming)  # jump forward's stage-2 travel paid to the episode's end, not to the first landing (rewards.py)
-      init=results/jump_forward_springs/seedSEED/stage1.npz
+      init=results/jump_forward_springs/seed@SEED@/stage1.npz
       setting $ex "to the landing" ppo.py --task jump_forward --init $init --set $S2
       setting $ex "to the end" -c 'import ppo, rewards; rewards.STAGE2["jump_forward"]["d_until_landing"] = False; ppo.main()' \
         --task jump_forward --init $init --set $S2
       compare $ex ;;
   esac
 done
-echo "== exercises: $EXERCISES, seeds $SEEDS: ${#jobs[@]} runs to train, $SLOTS at a time"
+echo "== exercises: $EXERCISES, seeds $SEEDS: ${#jobs[@]} runs to train, $SLOTS at a time (logs: $RUN/<exercise>/)"
 if [ ${#jobs[@]} -gt 0 ]; then printf '%s\n' "${jobs[@]}" | xargs -d '\n' -P "$SLOTS" -I{} bash -c {}; fi
-for c in "${compares[@]}"; do echo "+ $c"; eval "$c"; done
+all_done() { local f; for f; do [ -f "$f" ] || return 1; done; }
+failed=0
+for i in "${!compares[@]}"; do  # an exercise whose runs all finished is compared, whatever the others did
+  if eval "all_done ${needs[$i]}"; then echo "+ ${compares[$i]}"; eval "${compares[$i]}"
+  else echo "! not compared, a run failed: ${compares[$i]##*--json }"; failed=1; fi
+done
+[ "$failed" = 0 ] || { echo "some exercises were not compared (the failed runs' logs are named above)"; exit 1; }
 echo "done: $OUT"

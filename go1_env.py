@@ -184,7 +184,7 @@ class Go1Env:
     """Unitree Go1 jumping world with a Gymnasium-style API (without gym)."""
 
     def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False, reward_stage=1, render=False,
-                 spring_params=None, randomize=False, h_until_landing=False):
+                 spring_params=None, randomize=False, h_until_landing=False, reward_c=None):
         self.task_name = task
         time_limit, self.tilt_termination, rear_thigh_high = check_task(task)
         if reward_stage not in (1, 2):
@@ -192,7 +192,8 @@ class Go1Env:
         self.springs_on, self.obs_noise, self.flight_flag = bool(springs), bool(obs_noise), bool(flight_flag)
         self.reward_stage, self.randomize = reward_stage, bool(randomize)
         self.h_until_landing = bool(h_until_landing)  # stage 2's r_h stops paying at the first landing
-        self.reward_c = (rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2).get(task)  # the task's constants
+        # the task's reward constants: rewards.py's table, or those a run's config records (reward_c)
+        self.reward_c = reward_c or (rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2).get(task)
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.max_steps = int(round(time_limit / POLICY_DT))

@@ -196,10 +196,11 @@ def early_stop(scores, patience):
 
 # --- rollouts: one whole episode per job -----------------------------------------------------------
 def stage2_env(c):
-    """The training world of a config dict, for the workers and the scoring alike."""
+    """The training world of a config dict, for the workers and the scoring alike, on the config's rewards."""
     springs = SpringParams(**c["spring_params"]) if c["spring_params"] else None
     return Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"], flight_flag=True,
-                  reward_stage=2, randomize=c["randomize"], spring_params=springs, h_until_landing=c["h_until_landing"])
+                  reward_stage=2, randomize=c["randomize"], spring_params=springs, h_until_landing=c["h_until_landing"],
+                  reward_c=c.get("rewards"))
 
 
 EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")

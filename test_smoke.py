@@ -1605,6 +1605,12 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path,
     assert "has lr=0.0002, not 0.001" in out.stderr
     saved = json.load(open(cut / "config.json"))  # the saved settings stay, reward constants included
     assert saved["lr"] == 2e-4 and saved["rewards"] == rewards.STAGE2["jump_in_place"]
+    # and the world is built on the rewards the config records, in the workers too (not re-read from rewards.py)
+    import ppo
+    other = dict(saved["rewards"], a_d=0.5)
+    env = ppo.stage2_env(dict(saved, rewards=other))
+    assert env.reward_c == other and env.reward_c != rewards.STAGE2["jump_in_place"]
+    env.close()
 
 
 def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path):
