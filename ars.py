@@ -42,7 +42,8 @@ from go1_env import ACT_DIM, OBS_DIM, Go1Env, Stage1Controller
 # max_env_steps [env steps]: one search's outcome depends much on its seed (jump forward with
 # springs: 0.19 m to 0.86 m over seeds), and its score after 0.3 M steps already ranks the seeds.
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
-              restarts=6, restart_frac=0.1, low_pass=True, selector=True)  # the last two: Sec. II-C's controller
+              restarts=6, restart_frac=0.1, low_pass=True, selector=True, hidden=0)  # low_pass, selector: Sec. II-C's
+# filter and behaviour selector; hidden 0: Eq. (1)'s linear policy (n > 0: a tanh layer of n units, Sec. IV-B)
 RECIPES = {
     # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m (after stage 2 0.947 m), on
     # 3 M 0.758 m (1.117 m); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
@@ -72,10 +73,17 @@ def check(cfg):
     go1_env.robot_springs(cfg.robot, vars(cfg))
 
 
-def policy_params(theta, obs_mean, obs_std):
-    """theta = (W, b) as one flat vector -> the parameters of a stage-1 policy."""
-    return {"W": theta[:ACT_DIM * OBS_DIM].reshape(ACT_DIM, OBS_DIM), "b": theta[ACT_DIM * OBS_DIM:],
-            "obs_mean": obs_mean, "obs_std": obs_std}
+def shapes(hidden):
+    """The stage-1 policy's arrays: W, b of Eq. (1), or W0, b0, W1, b1 with a hidden layer."""
+    return ({"W": (ACT_DIM, OBS_DIM), "b": (ACT_DIM,)} if not hidden else
+            {"W0": (hidden, OBS_DIM), "b0": (hidden,), "W1": (ACT_DIM, hidden), "b1": (ACT_DIM,)})
+
+
+def policy_params(theta, obs_mean, obs_std, hidden=0):
+    """theta, the policy's arrays as one flat vector -> the parameters of a stage-1 policy."""
+    sizes = np.cumsum([0] + [int(np.prod(s)) for s in shapes(hidden).values()])
+    return {k: theta[i:j].reshape(s) for (k, s), i, j in zip(shapes(hidden).items(), sizes, sizes[1:])} | {
+        "obs_mean": obs_mean, "obs_std": obs_std}
 
 
 class Normalizer:
@@ -98,10 +106,8 @@ class Normalizer:
 
     @property
     def std(self):
-        if self.n < 2:
-            return np.ones_like(self.mean)
-        std = np.sqrt(self.m2 / self.n)
-        return np.where(std < 1e-8, 1.0, std)
+        std = np.sqrt(self.m2 / max(self.n, 1))
+        return np.ones_like(self.mean) if self.n < 2 else np.where(std < 1e-8, 1.0, std)
 
 
 def ars_update(theta, deltas, r_plus, r_minus, n_top, step_size):
@@ -151,8 +157,11 @@ def select_seeds(seed, n):
 class Search:
     """One ARS search: its weights, normaliser, iteration count, own env steps and best score."""
 
-    def __init__(self):
-        self.theta, self.norm = np.zeros(ACT_DIM * (OBS_DIM + 1)), Normalizer(OBS_DIM)  # zeros, as in ARS
+    def __init__(self, cfg, c):  # the linear policy starts at zero, as in ARS; a hidden layer's first weights at
+        # random (from zero, no single perturbation would change the action)
+        n, k = sum(int(np.prod(s)) for s in shapes(cfg.hidden).values()), cfg.hidden * OBS_DIM
+        self.theta, self.norm = np.zeros(n), Normalizer(OBS_DIM)
+        self.theta[:k] = np.random.default_rng(common.train_seed(cfg.seed, "ars_init", c)).normal(0, OBS_DIM ** -0.5, k)
         self.iteration, self.steps, self.best_score = 0, 0, -np.inf
 
     def state(self, c):
@@ -172,11 +181,11 @@ def iterate(cfg, pool, search, c):
     # the directions come from (seed, search, iteration): a resumed run needs no RNG state
     deltas = np.random.default_rng([cfg.seed, c, search.iteration]).standard_normal((cfg.n_directions, theta.size))
     mean, std = norm.mean.copy(), norm.std.copy()  # frozen for this iteration
-    jobs = [(policy_params(theta + sign * cfg.delta_std * deltas[k], mean, std),
+    jobs = [(policy_params(theta + sign * cfg.delta_std * deltas[k], mean, std, cfg.hidden),
              common.train_seed(cfg.seed, "ars_train", c, search.iteration, 2 * k + i))
             for k in range(cfg.n_directions) for i, sign in enumerate((+1.0, -1.0))]
-    jobs += [(policy_params(theta, mean, std), common.train_seed(cfg.seed, "ars_eval", c, search.iteration, e))
-             for e in range(cfg.eval_episodes)]
+    jobs += [(policy_params(theta, mean, std, cfg.hidden),
+              common.train_seed(cfg.seed, "ars_eval", c, search.iteration, e)) for e in range(cfg.eval_episodes)]
     results = pool.run(jobs)
     train_res, eval_res = results[:2 * cfg.n_directions], results[2 * cfg.n_directions:]
     returns = np.array([r["return"] for r in train_res])  # (2N,) r_1+, r_1-, r_2+, ...
@@ -209,7 +218,7 @@ def train(cfg):
     resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
     path = functools.partial(os.path.join, run_dir)
     # the recipe's restarts: short searches from their own seeds, then the best-scored one continued
-    searches = [Search() for _ in range(cfg.restarts)]
+    searches = [Search(cfg, c) for c in range(cfg.restarts)]
     restart_budget = int(cfg.restart_frac * cfg.max_env_steps) if cfg.restarts > 1 else cfg.max_env_steps
     env_steps, wall_offset, best_score, best_at = 0, 0.0, -np.inf, (0, 0)
     if resuming:
@@ -252,7 +261,7 @@ def train(cfg):
             # (a knee touching the ground in 40 % of noise seeds, measured).
             last = env_steps >= cfg.max_env_steps or search.steps >= restart_budget > search.steps - steps
             if search.iteration % cfg.select_every == 0 or last:
-                params = policy_params(search.theta, search.norm.mean, search.norm.std)
+                params = policy_params(search.theta, search.norm.mean, search.norm.std, cfg.hidden)
                 sel = pool.run([(params, s) for s in select_seeds(cfg.seed, cfg.select_episodes)])
                 row["select_return"] = float(np.mean([r["return"] for r in sel]))
                 row["select_success"] = float(np.mean([r["metrics"]["success"] for r in sel]))

@@ -122,7 +122,7 @@ def main(script, run):
 # --- training seeds: a hash of (run seed, role, index, ...), 64 bits with the top bit set ----------
 # evaluate.py seeds its episodes with small integers (1000-1019, 5000-5049), so no training or
 # selection episode can ever replay an evaluation episode's noise or robot.
-ROLES = ("ars_train", "ars_eval", "ars_select", "ppo_rollout", "ppo_select", "ppo_learner")
+ROLES = ("ars_train", "ars_eval", "ars_select", "ppo_rollout", "ppo_select", "ppo_learner", "ars_init")
 
 
 def train_seed(seed, role, *index):

@@ -7,7 +7,7 @@
 set -euo pipefail
 cd "$(dirname "$0")"
 die() { echo "exercises.sh: $*" >&2; exit 2; }
-ALL="springs calf_stiffness stage1_controller randomised warm_start reward_gaming"
+ALL="springs calf_stiffness policy stage1_controller randomised warm_start reward_gaming"
 SMOKE=${SMOKE:-0} EXERCISES=${EXERCISES:-$ALL} SEEDS=${SEEDS:-"1 2 3"} SLOTS=${SLOTS:-$(nproc)}
 if [ "$SMOKE" = 1 ]; then RUN=${RUN:-runs/exercises_smoke}; OUT=${OUT:-$RUN/results}; fi  # apart from real runs
 RUN=${RUN:-runs/exercises} OUT=${OUT:-results/exercises}
@@ -49,6 +49,10 @@ for ex in $EXERCISES; do
     calf_stiffness)  # the calf spring's k against the jump's height (springs.py: 30 N m/rad)
       for k in 15 30 45; do setting $ex "k_calf $k" ars.py --task jump_in_place --k-calf $k --set $S1; done
       compare $ex ;;
+    policy)  # Sec. IV-B: stage 1's linear policy against a network with one hidden layer of 64 tanh units
+      setting $ex linear ars.py --task jump_in_place --set $S1
+      setting $ex "64 tanh units" ars.py --task jump_in_place --set "$S1,hidden=64"
+      compare $ex ;;
     stage1_controller)  # Sec. II-C: the stage-1 policy without its 3 Hz filter, or without the behaviour selector
       setting $ex "filter and selector" ars.py --task jump_in_place --set $S1
       setting $ex "no filter" ars.py --task jump_in_place --set "$S1,low_pass=false"
@@ -66,8 +70,8 @@ for ex in $EXERCISES; do
     reward_gaming)  # jump forward's stage-2 travel paid to the episode's end, not to the first landing (rewards.py)
       init=results/jump_forward_springs/seed@SEED@/stage1.npz
       setting $ex "to the landing" ppo.py --task jump_forward --init $init --set $S2
-      setting $ex "to the end" -c 'import ppo, rewards; rewards.STAGE2["jump_forward"]["d_until_landing"] = False; ppo.main()' \
-        --task jump_forward --init $init --set $S2
+      to_the_end='import ppo, rewards; rewards.STAGE2["jump_forward"]["d_until_landing"] = False; ppo.main()'
+      setting $ex "to the end" -c "$to_the_end" --task jump_forward --init $init --set $S2
       compare $ex ;;
   esac
 done

@@ -277,11 +277,6 @@ class Go1Env:
         p.changeDynamics(robot, p.getNumJoints(robot) - 1, localInertiaDiagonal=[inertia] * 3)
         return robot
 
-    def total_mass(self):
-        """Robot mass [kg], a payload included (it is one of the robot's links)."""
-        p = self.p
-        return sum(p.getDynamicsInfo(self.robot_id, link)[0] for link in range(-1, p.getNumJoints(self.robot_id)))
-
     def _physics_step(self, q_ref, kp, kd):
         """One 1 kHz step, tau = clip(kp (q_ref - q) - kd qdot) + tau_spring; returns tau, a list of 12
         [N m] (plain Python lists, not numpy: for 12 joints this halves the cost of a physics step)."""
@@ -528,8 +523,11 @@ class LowPassFilter:
 
 
 def stage1_action(params, obs):
-    """Eq. (1) on a 15-D observation: a = W s_n + b, s_n = (s - mean) / std, clipped to [-1, 1]."""
+    """Eq. (1) on a 15-D observation: a = W s_n + b, s_n = (s - mean) / std, clipped to [-1, 1] (or a hidden
+    tanh layer's W1 tanh(W0 s_n + b0) + b1 in place of W s_n + b: the exercise of Sec. IV-B)."""
     s = (np.asarray(obs)[:OBS_DIM] - params["obs_mean"]) / params["obs_std"]
+    if "W" not in params:
+        return np.clip(mlp_forward([(params["W0"], params["b0"]), (params["W1"], params["b1"])], s), -1.0, 1.0)
     return np.clip(params["W"] @ s + params["b"], -1.0, 1.0)
 
 
@@ -617,7 +615,7 @@ FORMATS = {1: "go1-stage1", 2: "go1-stage2"}
 
 def save_policy(path, arrays, stage, task, robot, config):
     """Stage 1: W, b (Eq. (1)); stage 2: the actor's W0, b0, W1, ..., log_std; both obs_mean, obs_std. Atomic."""
-    meta = {"format": FORMATS[stage], "kind": "linear" if stage == 1 else "mlp", "task": task, "robot": robot,
+    meta = {"format": FORMATS[stage], "kind": "linear" if "W" in arrays else "mlp", "task": task, "robot": robot,
             "stage": stage, "obs_dim": OBS_DIM if stage == 1 else OBS_DIM_FLIGHT, "act_dim": ACT_DIM, "config": config}
     common.write_file(path, lambda f: np.savez(f, meta=np.array(json.dumps(meta)), **arrays))
 
@@ -634,7 +632,8 @@ def load_policy(path, task=None, robot=None, stage=None):
     except Exception as e:  # zip, npy or json damage, or another kind of file: all mean the same to the user
         raise PolicyFileError(f"{path} is not a readable policy file ({type(e).__name__})") from None
     meta["stage"] = {name: n for n, name in FORMATS.items()}.get(meta.get("format"))
-    need = {"obs_mean", "obs_std", *(("W", "b") if meta["stage"] == 1 else ("W0", "b0", "log_std"))}
+    need = {"obs_mean", "obs_std", *(("W", "b") if "W" in arrays else ("W0", "b0") if meta["stage"] == 1 else
+                                     ("W0", "b0", "log_std"))}
     if not meta["stage"] or not {"task", "robot", "config"} <= set(meta) or not need <= set(arrays):
         raise PolicyFileError(f"{path} is not a policy file of this project (stage-1 and stage-2 files are .npz)")
     if stage is not None and meta["stage"] != stage:

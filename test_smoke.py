@@ -63,6 +63,12 @@ def _cli(script, argv):
 
 
 # --- robot model ----------------------------------------------------------------------------------
+def total_mass(env):
+    """The robot's mass [kg], a payload included (it is one of the robot's links)."""
+    p = env.p
+    return sum(p.getDynamicsInfo(env.robot_id, link)[0] for link in range(-1, p.getNumJoints(env.robot_id)))
+
+
 def test_urdf_joints_and_mass():
     env = Go1Env("jump_in_place", obs_noise=False)
     p = env.p
@@ -70,7 +76,7 @@ def test_urdf_joints_and_mass():
                 if p.getJointInfo(env.robot_id, j)[2] == 0]  # JOINT_REVOLUTE
     assert revolute == list(JOINT_NAMES)
     assert [n[:2] for n in revolute[::3]] == ["FR", "FL", "RR", "RL"]
-    assert env.total_mass() == pytest.approx(12.013, abs=2e-3)
+    assert total_mass(env) == pytest.approx(12.013, abs=2e-3)
     env.close()
 
 
@@ -528,6 +534,23 @@ def test_ars_end_to_end_and_resume(tmp_path):
     assert again.returncode == 2 and "exists" in again.stderr and "Traceback" not in again.stderr
 
 
+def test_ars_with_a_hidden_layer_saves_and_runs_its_network(tmp_path):
+    # the exercise of Sec. IV-B: W0, b0, W1, b1 in the policy file, the first layer drawn, the rest from zero
+    out = run_script(*_ars_args(tmp_path / "m", "--max-env-steps", "1201", "--hidden", "8"))
+    assert out.returncode == 0, out.stderr
+    params, meta = go1_env.load_policy(str(tmp_path / "m" / "policy.npz"), stage=1)
+    assert {k: params[k].shape for k in ("W0", "b0", "W1", "b1")} == {"W0": (8, OBS_DIM), "b0": (8,), "W1": (6, 8),
+                                                                      "b1": (6,)}
+    assert "W" not in params and meta["kind"] == "mlp" and meta["config"]["hidden"] == 8
+    assert np.std(params["W0"]) > 0.1  # drawn, not zero
+    obs = np.linspace(-1.0, 1.0, OBS_DIM)
+    s = (obs - params["obs_mean"]) / params["obs_std"]
+    want = np.clip(params["W1"] @ np.tanh(params["W0"] @ s + params["b0"]) + params["b1"], -1.0, 1.0)
+    assert go1_env.stage1_action(params, obs) == pytest.approx(want)
+    import evaluate
+    assert evaluate.evaluate(str(tmp_path / "m" / "policy.npz"), 1)["summary"]["max_height"]["mean"] > 0.2
+
+
 @pytest.mark.parametrize("flags, message", [
     (["--task", "moonwalk"], "unknown task"),
     (["--robot", "soft"], "unknown robot"),
@@ -871,7 +894,7 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
                          timeout=600)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     names = {"springs": ["springs", "rigid"], "calf_stiffness": ["k_calf 15", "k_calf 30", "k_calf 45"],
-             "stage1_controller": ["filter and selector", "no filter", "no selector"],
+             "policy": ["linear", "64 tanh units"], "stage1_controller": ["filter and selector", "no filter", "no selector"],
              "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"],
              "reward_gaming": ["to the landing", "to the end"]}
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(names)
@@ -1415,13 +1438,13 @@ def test_randomization_payload_adds_weight():
     _, info = env.reset()
     rand = info["randomization"]
     legs = sum((s - 1.0) * m for s, m in zip(rand["leg_mass_scale"], [0.591, 0.92, 0.131, 0.06] * 4))
-    assert env.total_mass() == pytest.approx(12.012 + legs + rand["payload_mass"], abs=1e-3)
+    assert total_mass(env) == pytest.approx(12.012 + legs + rand["payload_mass"], abs=1e-3)
     assert rand["payload_mass"] > 0.5
     for _ in range(100):
         _, _, te, _, info = env.step(env.home_action)
         assert not te
     # standing: the feet carry the whole weight, payload included
-    assert sum(info["foot_forces"]) == pytest.approx(env.total_mass() * 9.81, rel=0.05)
+    assert sum(info["foot_forces"]) == pytest.approx(total_mass(env) * 9.81, rel=0.05)
     env.close()
 
 
@@ -1861,7 +1884,7 @@ def test_compare_writes_its_json_and_figure(tmp_path, capsys):
 
 
 DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0}
-ADDED_SETTINGS = {1: {"low_pass": True, "selector": True}, 2: {}}  # a run from before a setting came: its value then
+ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {}}  # a run from before a setting came: its value then
 
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
