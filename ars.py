@@ -125,10 +125,10 @@ def ars_update(theta, deltas, r_plus, r_minus, n_top, step_size):
 
 
 # --- rollouts in the worker processes --------------------------------------------------------------
-def rollout(env, job, switches):
+def rollout(env, job, switches=None):
     """One episode of (params, seed); its return, steps, observation statistics and metrics."""
     params, seed = job
-    controller = Stage1Controller(params, env.home_action, env.task_name, **switches)
+    controller = Stage1Controller(params, env.home_action, env.task_name, **(switches or {}))
     obs, info = env.reset(seed=seed)
     controller.reset()
     total, steps, s_sum, s_sq = 0.0, 0, np.zeros(OBS_DIM), np.zeros(OBS_DIM)

@@ -1475,7 +1475,7 @@ def test_randomization_payload_is_part_of_the_rigid_trunk():
     top0, pitch0 = _crouch_push_jump(nominal)
     assert top0 > 0.45  # the sequence does leave the ground
     light, heavy = robot(0.01), robot(3.0)
-    assert light.total_mass() == pytest.approx(nominal.total_mass() + 0.01)
+    assert total_mass(light) == pytest.approx(total_mass(nominal) + 0.01)
     top_light, pitch_light = _crouch_push_jump(light)
     assert top_light == pytest.approx(top0, abs=2e-3) and pitch_light == pytest.approx(pitch0, abs=5e-3)
     top_heavy, _ = _crouch_push_jump(heavy)
