@@ -143,10 +143,10 @@ def rollout(env, job, switches=None):
             return {"return": total, "steps": steps, "obs_sum": s_sum, "obs_sq": s_sq, "metrics": info["metrics"]}
 
 
-def make_env(cfg, index):
-    """The training world; every episode is reset with its own seed, so `index` seeds nothing."""
+def make_env(cfg, index, reward_c=None):
+    """The training world on the config's rewards; each episode is reset with its own seed: index seeds nothing."""
     return Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, randomize=cfg.randomize,
-                  spring_params=go1_env.robot_springs(cfg.robot, vars(cfg)))
+                  spring_params=go1_env.robot_springs(cfg.robot, vars(cfg)), reward_c=reward_c)
 
 
 def select_seeds(seed, n):
@@ -157,8 +157,7 @@ def select_seeds(seed, n):
 class Search:
     """One ARS search: its weights, normaliser, iteration count, own env steps and best score."""
 
-    def __init__(self, cfg, c):  # the linear policy starts at zero, as in ARS; a hidden layer's first weights at
-        # random (from zero, no single perturbation would change the action)
+    def __init__(self, cfg, c):  # zero, as in ARS; a hidden layer's W0 at random (from zero, no perturbation acts)
         n, k = sum(int(np.prod(s)) for s in shapes(cfg.hidden).values()), cfg.hidden * OBS_DIM
         self.theta, self.norm = np.zeros(n), Normalizer(OBS_DIM)
         self.theta[:k] = np.random.default_rng(common.train_seed(cfg.seed, "ars_init", c)).normal(0, OBS_DIM ** -0.5, k)
@@ -239,7 +238,8 @@ def train(cfg):
           f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success; select = the score on "
           f"{cfg.select_episodes} fixed episodes, the best kept", flush=True)
     work = functools.partial(rollout, switches=go1_env.stage1_switches(vars(cfg)))
-    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, functools.partial(make_env, cfg), work)
+    make = functools.partial(make_env, cfg, reward_c=config["rewards"])
+    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, make, work)
     t_start = time.time() - wall_offset
     try:
         while env_steps < cfg.max_env_steps:

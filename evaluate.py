@@ -70,7 +70,7 @@ def print_table(report):
 def compare(groups, episodes=20, seed=1000, labels=None, **kw):
     """Groups of policy files, one setting each on different training seeds -> (lines: each group's median [min, max]
     of the files' episode means, then each later group's paired difference from the first (files paired in order);
-    the files' summaries, a list per group)."""
+    the files' summaries, a list per group; the groups' labels)."""
     if len(groups) < 2 or any(not g for g in groups):
         raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
     if any(len(g) != len(groups[0]) for g in groups):
@@ -92,7 +92,7 @@ def compare(groups, episodes=20, seed=1000, labels=None, **kw):
     for label, group in zip(labels[1:], means[1:]):
         row(f"{label} - {labels[0]}", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)]
                                        for k, _, _ in COMPARED])
-    return lines, means
+    return lines, means, labels
 
 
 def plot_compare(path, labels, means):
@@ -174,10 +174,9 @@ def run(args):
         raise ValueError(f"--episodes must be positive, got {args.episodes}")
     if args.compare:
         groups = [[p for p in g.split(",") if p] for g in args.compare]
-        labels = args.labels.split(",") if args.labels else [f"group {i + 1}" for i in range(len(groups))]
         for path in filter(None, (args.json, args.plot)):
             common.check_output(path)
-        lines, means = compare(groups, args.episodes, args.seed, labels, **kw)
+        lines, means, labels = compare(groups, args.episodes, args.seed, args.labels and args.labels.split(","), **kw)
         print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
         print("\n".join(lines))
         if args.json:

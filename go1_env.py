@@ -527,7 +527,7 @@ def stage1_action(params, obs):
     tanh layer's W1 tanh(W0 s_n + b0) + b1 in place of W s_n + b: the exercise of Sec. IV-B)."""
     s = (np.asarray(obs)[:OBS_DIM] - params["obs_mean"]) / params["obs_std"]
     if "W" not in params:
-        return np.clip(mlp_forward([(params["W0"], params["b0"]), (params["W1"], params["b1"])], s), -1.0, 1.0)
+        return np.clip(mlp_forward(network_layers(params), s), -1.0, 1.0)
     return np.clip(params["W"] @ s + params["b"], -1.0, 1.0)
 
 
@@ -539,8 +539,7 @@ class Stage1Controller:
                action until the apex, hdot <= 0; back-flip: BACKFLIP_TUCK until BACKFLIP_TUCK_UNTIL turned)
       landing  from hdot < 0 and a foot touching: the homing pose to the end, soft gains but for the back-flip
                (the pronk goes straight back to take-off instead, the filter restarted at the homing action)
-    low_pass=False or selector=False (the exercises' settings, not the paper's) leaves out the filter, or lets
-    the policy act throughout with normal gains.
+    low_pass=False: no filter; selector=False: the policy acts throughout, normal gains (exercises, not the paper).
     """
 
     def __init__(self, params, home_action, task, low_pass=True, selector=True):
@@ -632,8 +631,8 @@ def load_policy(path, task=None, robot=None, stage=None):
     except Exception as e:  # zip, npy or json damage, or another kind of file: all mean the same to the user
         raise PolicyFileError(f"{path} is not a readable policy file ({type(e).__name__})") from None
     meta["stage"] = {name: n for n, name in FORMATS.items()}.get(meta.get("format"))
-    need = {"obs_mean", "obs_std", *(("W", "b") if "W" in arrays else ("W0", "b0") if meta["stage"] == 1 else
-                                     ("W0", "b0", "log_std"))}
+    layers = {1: ("W", "b") if "W" in arrays else ("W0", "b0", "W1", "b1"), 2: ("W0", "b0", "log_std")}
+    need = {"obs_mean", "obs_std", *layers.get(meta["stage"], ())}
     if not meta["stage"] or not {"task", "robot", "config"} <= set(meta) or not need <= set(arrays):
         raise PolicyFileError(f"{path} is not a policy file of this project (stage-1 and stage-2 files are .npz)")
     if stage is not None and meta["stage"] != stage:
@@ -659,8 +658,11 @@ def policy_controller(arrays, meta, env):
     """A policy file's controller in env: stage 1's policy with its filter and selector, or stage 2's network."""
     if meta["stage"] == 1:
         return Stage1Controller(arrays, env.home_action, meta["task"], **stage1_switches(meta["config"]))
-    layers = [(arrays[f"W{i}"], arrays[f"b{i}"]) for i in range(sum(k[0] == "W" for k in arrays))]
-    return NetworkController(layers, arrays["obs_mean"], arrays["obs_std"])
+    return NetworkController(network_layers(arrays), arrays["obs_mean"], arrays["obs_std"])
+
+
+def network_layers(arrays):  # a policy file's network as [(W0, b0), (W1, b1), ...]
+    return [(arrays[f"W{i}"], arrays[f"b{i}"]) for i in range(sum(k[0] == "W" for k in arrays))]
 
 
 # --- the robot a run trains, and the robot a policy file was trained on -------------------------

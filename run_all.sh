@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The chain: both stages of every motion from the recipes (RECIPES in ars.py and ppo.py), then the
 # evaluations and the report. `bash run_all.sh quick` (or QUICK=1): the classroom run, jump in place
-# with both robots on smaller budgets; `bash run_all.sh exercises`: exercises.sh. Variables (see the README): SEEDS="1 2 3", MOTIONS (names as in
-# results/), STAGES="stage1 stage2 rand eval report", SMOKE=1 (tiny budgets), DRY_RUN=1 (print the
-# training commands only), RUN (runs/<date> by default), RESULTS_DIR ($RUN/results), SLOTS (runs at a
-# time, one per core). The same command with the same RUN continues a killed chain.
+# with both robots on smaller budgets; `bash run_all.sh exercises`: exercises.sh. Variables (README):
+# SEEDS="1 2 3", MOTIONS (names as in results/), STAGES="stage1 stage2 rand eval report", SMOKE=1 (tiny
+# budgets), DRY_RUN=1 (print the training commands only), RUN (runs/<date> by default), RESULTS_DIR
+# ($RUN/results), SLOTS (runs at a time, one per core). The same RUN continues a killed chain.
 set -euo pipefail
 cd "$(dirname "$0")"
 die() { echo "run_all.sh: $*" >&2; exit 2; }

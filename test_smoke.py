@@ -549,6 +549,11 @@ def test_ars_with_a_hidden_layer_saves_and_runs_its_network(tmp_path):
     assert go1_env.stage1_action(params, obs) == pytest.approx(want)
     import evaluate
     assert evaluate.evaluate(str(tmp_path / "m" / "policy.npz"), 1)["summary"]["max_height"]["mean"] > 0.2
+    # a hidden-layer file without its second layer is refused, not run
+    go1_env.save_policy(str(tmp_path / "cut.npz"), {k: v for k, v in params.items() if k != "W1"}, 1,
+                        meta["task"], meta["robot"], meta["config"])
+    with pytest.raises(go1_env.PolicyFileError, match="not a policy file of this project"):
+        go1_env.load_policy(str(tmp_path / "cut.npz"))
 
 
 @pytest.mark.parametrize("flags, message", [
@@ -1855,7 +1860,7 @@ def test_compare_reports_medians_and_paired_differences():
     a = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_springs", "jump_forward_springs", "backflip_springs")]
     b = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_rigid", "jump_forward_rigid", "backflip_rigid")]
     h = {f: evaluate.evaluate(f, 1)["summary"]["max_height"]["mean"] for f in a + b}
-    lines, means = evaluate.compare([a, b], episodes=1)
+    lines, means, _ = evaluate.compare([a, b], episodes=1)
     assert len(lines) == 4 and lines[1].startswith("group 1 (3)") and lines[3].startswith("group 2 - group 1")
     assert [m["max_height"]["mean"] for m in means[1]] == [h[f] for f in b]
     diffs = [h[y] - h[x] for x, y in zip(a, b)]
