@@ -10,7 +10,7 @@ The algorithm, one iteration:
     rank the directions by max(r_k+, r_k-), keep the top b
     sigma_R = std of the 2b returns kept
     theta <- theta + alpha / (b sigma_R) sum_top (r_k+ - r_k-) delta_k
-    update (mu, sigma) with every state visited in the iteration
+    update (mu, sigma) with every state of the 2N perturbed episodes
 
 The ARS paper's symbols -> names here: N n_directions, b n_top (not Eq. (1)'s bias b), alpha step_size,
 nu delta_std.

@@ -95,7 +95,7 @@ OBS_NOISE_STD = np.array([0.0032, 0.04, 0.028] + [0.0002, 0.0013, 0.0025] * 2 + 
 
 # --- action (Sec. III-B) -----------------------------------------------------------------------
 # a = -1 and +1 map to these joint targets: the authors' ranges, narrower than the URDF's joint limits
-# (hip +-1.05, thigh -0.66..2.97, calf -2.72..-0.84 rad) that Sec. III-B names
+# (hip +-1.05, thigh -0.66..2.97, calf -2.72..-0.84 rad; Sec. III-B names joint limits, without numbers)
 ACT_DIM = 6
 HIP_RANGE = (-0.2, 0.2)  # [rad]
 THIGH_RANGE = (math.pi / 4 - 0.5, math.pi / 4 + 0.5)  # [rad]

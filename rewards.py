@@ -49,7 +49,7 @@ STAGE1["backflip"].update(b=1.0, b_landed_only=True)
 # --- Table IV: stage-2 (PPO) constants -----------------------------------------------------------
 STAGE2 = {
     "jump_in_place": dict(
-        a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on absolute trunk height [m]
+        a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on absolute trunk height [m] (a_h, h_min changed below)
         a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
         a_d=6.5e-4, b_d=40.0,  # r_d = g_d(d), d = horizontal drift [m] (changed below)
         a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
@@ -57,8 +57,8 @@ STAGE2 = {
         m=0.25,  # end penalty -m h_bar on early termination
     ),
     "jump_forward": dict(
-        a_h=6.5e-3, h_min=0.29, h_max=1.1, a_c=1.2e-4, f_min=800.0,
-        k_d=1.52e-2, d_max=1.3,  # r_d = k_d d, d = forward travel clipped to [0, d_max] [m]
+        a_h=6.5e-3, h_min=0.29, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # a_h, h_min changed below
+        k_d=1.52e-2, d_max=1.3,  # r_d = k_d d, d = travel clipped to [0, d_max] [m] (d_max changed below)
         a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
         b=0.025,  # end bonus b (h_bar + d_bar) without early termination
     ),

@@ -95,7 +95,7 @@ minutes() {  # minutes N LINES...: about how long these runs' budgets take here,
   python -c 'import sys, ars, ppo
 slots, seeds, q1, q2, n, *lines = sys.argv[1:]
 quick = dict(max_env_steps=int(q1), finetune_steps=int(q2)) if int(q1) else {}  # the classroom run
-# measured here, two runs at a time: ARS about 1,300 environment steps/s per run, PPO about 950
+# measured on a 2-core CPU, two runs at a time: ARS about 1,300 environment steps/s per run, PPO about 950
 recipes = [(ars.RECIPES if n == "1" else ppo.RECIPES)[line.rsplit("_", 1)[0]] | quick for line in lines]
 secs = [r["max_env_steps"] / 1300 if n == "1" else (r["bc_steps"] + r["imitation_steps"] + r["finetune_steps"]) / 950
         for r in recipes]
@@ -107,7 +107,7 @@ for n in 1 2; do
   lines=LINES$n chosen=($(chosen ${!lines})) later=0
   if [ "$n" = 1 ] && want stage2; then later=$(minutes 2 $(chosen $LINES2)); fi
   now=$(minutes "$n" "${chosen[@]}")
-  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, about $now min at the speeds measured here" \
+  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, about $now min at 2-core speeds" \
     "(the chain's training: about $((now + later)) min left)"
   for line in "${chosen[@]}"; do train "$n" "$line"; done
   wait_runs

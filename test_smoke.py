@@ -298,7 +298,7 @@ def test_pitch_unwrap_through_pi():
     assert go1_env.pitch_from_quaternion(*q) == pytest.approx(2.0)
 
 
-# --- open-loop jump: the world's sanity figures (reference sec. 9) --------------------------------
+# --- open-loop jump: the world's sanity figures ----------------------------------------------------
 def test_open_loop_jump_heights():
     m_rigid, _ = go1_env.open_loop_jump(springs=False)
     m_spring, _ = go1_env.open_loop_jump(springs=True)
