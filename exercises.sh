@@ -65,7 +65,7 @@ for ex in $EXERCISES; do
     warm_start)  # stage 2 with and without the behaviour cloning, from the committed stage-1 files
       init=results/jump_in_place_springs/seed@SEED@/stage1.npz
       setting $ex cloned ppo.py --task jump_in_place --init $init --set $S2
-      setting $ex "not cloned" ppo.py --task jump_in_place --init $init --set "$S2,bc_steps=0,freeze_norm=false"
+      setting $ex "not cloned" ppo.py --task jump_in_place --init $init --set "$S2,bc_steps=0"
       compare $ex ;;
     reward_gaming)  # jump forward's stage-2 travel paid to the episode's end, not to the first landing (rewards.py)
       init=results/jump_forward_springs/seed@SEED@/stage1.npz

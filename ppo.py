@@ -1,12 +1,11 @@
 """Stage 2: PPO refines the stage-1 jump (paper Sec. II-B-2; its reward: Sec. III-D-2b).
 
-One network, three phases (the jumps' recipes skip phase 1: imitation_steps 0; the pronk's runs it):
-  0. behaviour cloning (not in the paper): the actor's mean regressed onto the stage-1 actions, in
-     DAgger rounds (round 1 driven by stage 1, the rest by the network) with DART action noise.
-  1. imitation (Sec. II-B-2): r_ini = w_a exp(-w_b ||a - a_ars||^2), where a_ars is what the stage-1
-     controller (policy + 3 Hz filter + behaviour selector) would do in the same state; discount
-     gamma_imitation. Ends when the mean ||mu(s) - a_ars|| is below imitation_target, or at its budget.
-  2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV; discount gamma.
+One network, two phases:
+  1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller
+     (policy + 3 Hz filter + behaviour selector) does in the same state, in DAgger rounds (round 1 driven by
+     stage 1, the rest by the network) with DART action noise. The paper warm-starts with PPO on an imitation
+     reward (Sec. II-B-2); here that never left the standing pose, and after the cloning it cost height.
+  2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV.
 The network sees the flight flag b (16-D observation) and acts alone: no selector, no filter.
 
 PPO (Schulman et al. 2017) trains the policy of Eq. (2), a network NN(s), per update:
@@ -46,20 +45,19 @@ torch.set_num_threads(1)
 
 
 # --- the recipe: one entry per task, the same for both robots and every seed --------------------
-# Not in the paper: behaviour cloning before the PPO phases, a small exploration std, the best-scored network
-# kept, the early stop, and the normaliser frozen after the cloning (moved by 50 k steps of the clone's own
-# rollouts, it took the back-flip clone from 60 % to 10 % flips). h_until_landing: r_h pays nothing after the
+# Not in the paper: behaviour cloning as the warm start, a small exploration std, the best-scored network kept,
+# the early stop, and the normaliser frozen after the cloning (moved by 50 k steps of the clone's own rollouts,
+# it took the back-flip clone from 60 % to 10 % flips). h_until_landing: r_h pays nothing after the
 # first landing (else the rigid jump in place learned a second jump that crashed 80 % of the time).
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
-            imitation_steps=0, finetune_steps=2_000_000, freeze_norm=True, rollout_steps=4096, lr=2e-4,
-            select_every=10, select_episodes=8, patience=15, critic_privileged=False, h_until_landing=True)
+            finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
+            critic_privileged=False, h_until_landing=True)
 RECIPES = {
     "jump_in_place": JUMP,
     # the travel r_d pays is a function of the whole episode, which the value network is shown
     "jump_forward": JUMP | dict(critic_privileged=True),
-    # its clone stays above the imitation target: the whole imitation budget runs first
-    "pronk": JUMP | dict(imitation_steps=1_000_000, finetune_steps=1_000_000, freeze_norm=False, select_every=0,
-                         patience=0, critic_privileged=True, h_until_landing=False),
+    # r_j pays a landed jump by the jumps before it, which the observation does not hold; r_h pays every jump
+    "pronk": JUMP | dict(critic_privileged=True, h_until_landing=False),
     # the stage-1 flip fails under small action noise (0.01 -> 61 % landed): cloned without noise in 15
     # longer rounds, the best round kept, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after
     # 1-3 updates) and 16 k-step rollouts, every update scored on 32 episodes (with 16 it kept a 75 % one)
@@ -70,10 +68,8 @@ RECIPES = {
 
 
 # Not in the recipes: PPO's own settings (Sec. IV-A: gamma 0.999, clip 0.1, [64, 64] networks, "batch size 4096"
-# read as rollout_steps, cut here in minibatches of 128; gamma_imitation 0.9 is the authors' code's) and the
-# imitation reward's scale w_a and sharpness w_b [1 / action^2].
-PPO = dict(minibatch=128, epochs=10, gamma=0.999, gamma_imitation=0.9, gae_lambda=0.95, clip=0.1, vf_coef=0.5,
-           max_grad_norm=0.5, imitation_target=0.1, w_a=0.1, w_b=2.0)
+# read as rollout_steps, cut here in minibatches of 128).
+PPO = dict(minibatch=128, epochs=10, gamma=0.999, gae_lambda=0.95, clip=0.1, vf_coef=0.5, max_grad_norm=0.5)
 DEFAULTS = common.RUN | dict(init="") | PPO
 HELP = dict(task=" | ".join(RECIPES), init="the stage-1 policy file to start from (required)")
 FLAGS = ("task", "robot", "init", "seed", "obs_noise", "randomize", "k_hip", "k_thigh", "k_calf", "spring_damping",
@@ -87,16 +83,11 @@ def config(**given):
 
 def check(cfg):
     """One sentence for the first bad setting."""
-    positive = ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip", "w_a", "w_b")
-    common.check_settings(cfg, positive, ("bc_steps", "bc_epochs", "bc_noise", "imitation_steps", "finetune_steps",
-                                          "select_every", "patience", "workers"))
+    positive = ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip", "finetune_steps")
+    common.check_settings(cfg, positive, ("bc_steps", "bc_epochs", "bc_noise", "select_every", "patience", "workers"))
     for bad, message in ((not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
-                         (cfg.imitation_steps + cfg.finetune_steps <= 0, "the budget imitation_steps + finetune_steps "
-                          "must be positive"),
                          (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and "
                           "select_every (the fine-tuned networks must be scored too)"),
-                         (cfg.freeze_norm and not cfg.bc_steps, "freeze_norm needs bc_steps (the normaliser it keeps "
-                          "is the cloning's)"),
                          (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"), "h_until_landing"
                           f" is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")):
         if bad:
@@ -208,7 +199,7 @@ REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episod
 
 
 class RolloutWorker:
-    """One world and its stage-1 controller (the imitation target and the cloning teacher)."""
+    """One world and its stage-1 controller (the cloning teacher)."""
 
     def __init__(self, c, stage1_params, index=0, switches=None):
         """switches: the stage-1 file's low_pass and selector. Each episode is reset with its own seed: index seeds
@@ -225,8 +216,8 @@ class RolloutWorker:
         return np.concatenate([s, [info["pos"][0] - self.env.x0, info["vel"][0], info["t"] / self.env.max_steps]])
 
     def episode(self, job):
-        """One episode. phase: imitation | finetune (the network acts), teacher (stage 1 acts: cloning
-        data) or student (the network acts and stage 1 labels: DAgger)."""
+        """One episode. phase: finetune (the network acts), teacher (stage 1 acts: cloning data) or student (the
+        network acts and stage 1 labels: DAgger)."""
         actor, critic, log_std, mean, std, phase, seed = job
         rng, std_a = np.random.default_rng([seed, 2]), np.exp(log_std)  # action noise, apart from the world's streams
         obs, info = self.env.reset(seed=seed)
@@ -243,8 +234,7 @@ class RolloutWorker:
             if phase in ("teacher", "student"):  # noise lets the data cover states just off the path (DART)
                 a = (a_ars if phase == "teacher" else mu) + self.c["bc_noise"] * rng.standard_normal(ACT_DIM)
             a_env, c_in = np.clip(a, -1.0, 1.0), self.critic_input(s, info)
-            obs_next, r_env, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
-            r = rewards.r_imitation(a_env, a_ars, self.c["w_a"], self.c["w_b"]) if phase == "imitation" else r_env
+            obs_next, r, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             steps.append((obs, s, c_in, a, a_ars, logp, mlp_forward(critic, c_in)[0],
                           float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars)), r))
             obs, ep_return = obs_next, ep_return + r
@@ -320,10 +310,10 @@ def behaviour_cloning(cfg, model, norm, pool, score=None):
     return s
 
 
-def learn(cfg, model, opt, parts, gamma, update):
+def learn(cfg, model, opt, parts, update):
     """One PPO update on a rollout; -> (mean pg loss, mean value loss)."""
     for p in parts:  # each episode's own GAE, then normalised over the whole rollout
-        p["adv"], p["ret"] = gae(p["rewards"], p["values"], p["last_value"], gamma, cfg.gae_lambda)
+        p["adv"], p["ret"] = gae(p["rewards"], p["values"], p["last_value"], cfg.gamma, cfg.gae_lambda)
     cat = lambda k: torch.as_tensor(np.concatenate([p[k] for p in parts]), dtype=torch.float32)  # noqa: E731
     obs_b, crit_b, act_b, logp_b, adv_b, ret_b = map(cat, ("obs", "critic_in", "actions", "logp", "adv", "ret"))
     adv_b = (adv_b - adv_b.mean()) / (adv_b.std() + 1e-8)
@@ -351,7 +341,7 @@ def learn(cfg, model, opt, parts, gamma, update):
     return float(np.mean(pg_losses)), float(np.mean(v_losses))
 
 
-PROGRESS_FIELDS = ["update", "phase", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
+PROGRESS_FIELDS = ["update", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
                    *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
 
 
@@ -371,8 +361,7 @@ def train(cfg):
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
     # the state a checkpoint holds besides the networks
-    st = dict(update=0, env_steps=0, phase="imitation" if cfg.imitation_steps > 0 else "finetune", phase_steps=0,
-              finetune_updates=0, wall_time=0.0, best_score=-math.inf, best_update=0, scores=[])
+    st = dict(update=0, env_steps=0, wall_time=0.0, best_score=-math.inf, best_update=0, scores=[])
     path = functools.partial(os.path.join, run_dir)
     if resuming:
         ck = torch.load(path("checkpoint.pt"), map_location="cpu", weights_only=True)
@@ -380,7 +369,7 @@ def train(cfg):
         opt.load_state_dict(ck.pop("optimizer"))
         norm.n, norm.mean, norm.m2 = int(ck.pop("norm_n")), ck.pop("norm_mean").numpy(), ck.pop("norm_m2").numpy()
         st.update(ck)
-        print(f"resuming {run_dir} at update {st['update']} ({st['phase']}), {st['env_steps']} env steps", flush=True)
+        print(f"resuming {run_dir} at update {st['update']}, {st['env_steps']} env steps", flush=True)
     common.trim_progress(path("progress.csv"), PROGRESS_FIELDS, "update", st["update"])
     t_start = time.time() - st["wall_time"]
 
@@ -417,55 +406,41 @@ def train(cfg):
               f"ok = success, over its episodes; std = exploration std; learn = the learner's share of the time; "
               f"select = the mean policy's score on {cfg.select_episodes} fixed episodes", flush=True)
         eta_t0, eta_steps0 = time.time(), st["env_steps"]  # the ETA of the PPO updates, not of the cloning
-        while not early_stop(st["scores"], cfg.patience):
-            if st["phase"] == "imitation" and st["phase_steps"] >= cfg.imitation_steps:
-                st["phase"], st["phase_steps"] = "finetune", 0
-            if st["phase"] == "finetune" and st["phase_steps"] >= cfg.finetune_steps:
-                break
-            t0, phase = time.time(), st["phase"]
-            parts = collect(pool, model, norm, phase, cfg.rollout_steps, cfg.seed, 1, st["update"])
+        while st["env_steps"] < cfg.finetune_steps and not early_stop(st["scores"], cfg.patience):
+            t0 = time.time()
+            parts = collect(pool, model, norm, "finetune", cfg.rollout_steps, cfg.seed, 1, st["update"])
             t_collect = time.time() - t0
             st["update"] += 1
-            pg_loss, v_loss = learn(cfg, model, opt, parts, cfg.gamma_imitation if phase == "imitation" else cfg.gamma,
-                                    st["update"])
+            pg_loss, v_loss = learn(cfg, model, opt, parts, st["update"])
             obs_raw = np.concatenate([p["obs_raw"] for p in parts])
-            if not cfg.freeze_norm:
+            if not cfg.bc_steps:  # after a cloning the normaliser stays the clone's (see RECIPES)
                 norm.update(obs_raw)
             st["env_steps"] += len(obs_raw)
-            st["phase_steps"] += len(obs_raw)
             t_learn = time.time() - t0 - t_collect
             imit_err = float(np.concatenate([p["imit_err"] for p in parts]).mean())
             means = episode_means(parts)  # the return, the metrics and the reward terms
             means["mean_return"] = means.pop("return")
-            row = {"update": st["update"], "phase": phase, "env_steps": st["env_steps"],
+            row = {"update": st["update"], "env_steps": st["env_steps"],
                    "wall_time": round(time.time() - t_start, 2), "imitation_error": imit_err, "episodes": len(parts),
                    "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": pg_loss, "v_loss": v_loss,
                    "learn_frac": t_learn / (t_learn + t_collect), **means}
             selected = ""
-            st["finetune_updates"] += phase == "finetune"
-            if cfg.select_every and phase == "finetune" and (st["finetune_updates"] % cfg.select_every == 0
-                                                             or st["phase_steps"] >= cfg.finetune_steps):
+            if cfg.select_every and (st["update"] % cfg.select_every == 0 or st["env_steps"] >= cfg.finetune_steps):
                 row["select_return"] = score(model, norm)
                 st["scores"].append(row["select_return"])
                 if row["select_return"] > st["best_score"]:
                     keep(row["select_return"])
                 selected = f" | select {row['select_return']:.3f} (best {st['best_score']:.3f} @ {st['best_update']})"
-            switch = phase == "imitation" and imit_err < cfg.imitation_target
-            if switch:  # decided before the checkpoint, so that a resumed run makes the same switch
-                st["phase"], st["phase_steps"] = "finetune", 0
             common.append_row(path("progress.csv"), PROGRESS_FIELDS, row)
             if st["best_score"] == -math.inf:
                 keep(None)
             save_checkpoint()
             eta = ((time.time() - eta_t0) / max(st["env_steps"] - eta_steps0, 1)
-                   * max(cfg.imitation_steps + cfg.finetune_steps - st["env_steps"], 0))
-            print(f"upd {st['update']:4d} {phase:9s} | steps {st['env_steps']:8d} | err {imit_err:.3f} | R "
+                   * max(cfg.finetune_steps - st["env_steps"], 0))
+            print(f"upd {st['update']:4d} | steps {st['env_steps']:8d} | err {imit_err:.3f} | R "
                   f"{row['mean_return']:.3f} height {row['max_height']:.3f} m d {row['distance']:+.3f} m ok "
                   f"{row['success']:.0%} | std {row['policy_std']:.2f} learn {row['learn_frac']:.0%}{selected} | "
                   f"{st['wall_time'] / 60:5.1f} min, ETA {eta / 60:5.1f} min", flush=True)
-            if switch:
-                print(f"imitation reached error {imit_err:.3f} < {cfg.imitation_target} after {st['update']} updates",
-                      flush=True)
         if early_stop(st["scores"], cfg.patience):
             print(f"early stop: no better score in the last {cfg.patience} scorings (best {st['best_score']:.3f} at "
                   f"update {st['best_update']})", flush=True)

@@ -298,10 +298,3 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
         terms |= {"r_theta": r_theta(theta, c), "r_d": r_d_jf(forward, c),
                   "r_bonus": r_bonus2_jf(h_bar, d_bar, early, c) if done else 0.0}
     return sum(terms.values()), terms
-
-
-# --- warm start (Sec. II-B-2) --------------------------------------------------------------------
-def r_imitation(a, a_ars, w_a, w_b):
-    """r_ini = w_a exp(-w_b ||a - a_ars||^2): follow the stage-1 controller's action."""
-    err = np.asarray(a, dtype=float) - np.asarray(a_ars, dtype=float)
-    return w_a * math.exp(-w_b * float(err @ err))

@@ -77,7 +77,7 @@ train() {
   motion "$name" || return 0
   if [ "$n" = 2 ]; then
     script=ppo.py quick=(--set finetune_steps=${Q#* })
-    set=(--set bc_steps=400,bc_rounds=2,imitation_steps=512,finetune_steps=1024,rollout_steps=512,select_episodes=1)
+    set=(--set bc_steps=400,bc_rounds=2,finetune_steps=1024,rollout_steps=512,select_episodes=1)
   fi
   [ "$SMOKE" = 1 ] || { [ "$QUICK" = 1 ] && set=("${quick[@]}"); } || set=()
   for seed in $SEEDS; do
@@ -97,7 +97,7 @@ slots, seeds, q1, q2, n, *lines = sys.argv[1:]
 quick = dict(max_env_steps=int(q1), finetune_steps=int(q2)) if int(q1) else {}  # the classroom run
 # measured on a 2-core CPU, two runs at a time: ARS about 1,300 environment steps/s per run, PPO about 950
 recipes = [(ars.RECIPES if n == "1" else ppo.RECIPES)[line.rsplit("_", 1)[0]] | quick for line in lines]
-secs = [r["max_env_steps"] / 1300 if n == "1" else (r["bc_steps"] + r["imitation_steps"] + r["finetune_steps"]) / 950
+secs = [r["max_env_steps"] / 1300 if n == "1" else (r["bc_steps"] + r["finetune_steps"]) / 950
         for r in recipes]
 print(round(int(seeds) * sum(secs) / min(int(slots), len(lines) * int(seeds)) / 60))' "$SLOTS" "${#seeds[@]}" $Q "$@"
 }

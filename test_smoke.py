@@ -35,7 +35,7 @@ def _command(script, *args):
 
 def _cli(script, argv):
     """The learners take a recipe's settings as --set KEY=VALUE,...; the tests write them as flags
-    (--n-directions 2, --bc-select, --no-freeze-norm, --lr=1e-3) and this turns those into --set."""
+    (--n-directions 2, --bc-select, --no-critic-privileged, --lr=1e-3) and this turns those into --set."""
     import ars
     import ppo
     module = {"ars.py": ars, "ppo.py": ppo}[script]
@@ -367,12 +367,6 @@ def test_stage2_terms_by_hand():
     assert terms["r_c"] == pytest.approx(-1.2e-4 * 900)
 
 
-def test_imitation_reward():
-    a, b = np.array([0.1, 0.2, 0, 0, 0, 0]), np.zeros(6)
-    assert rewards.r_imitation(a, b, 0.5, 2.0) == pytest.approx(0.5 * math.exp(-2.0 * 0.05))
-    assert rewards.r_imitation(b, b, 0.5, 2.0) == pytest.approx(0.5)
-
-
 def test_env_stage1_reward_is_sparse():
     env = Go1Env("jump_in_place", obs_noise=False)
     env.reset()
@@ -619,7 +613,7 @@ def _stage1_file(path, task="jump_in_place", robot="springs"):
 def _ppo(init):
     """ppo.py from a stage-1 file with plain PPO settings (no cloning, selection or early stop), so
     that a test's own flags are all that its run does beyond the paper's PPO."""
-    return ["ppo.py", "--init", init, "--bc-steps", "0", "--no-bc-select", "--no-freeze-norm", "--select-every", "0",
+    return ["ppo.py", "--init", init, "--bc-steps", "0", "--no-bc-select", "--select-every", "0",
             "--patience", "0", "--no-h-until-landing", "--no-critic-privileged", "--log-std-init", "-1.0",
             "--lr", "2e-4", "--bc-rounds", "5", "--bc-epochs", "10", "--bc-noise", "0.1", "--select-episodes", "8",
             "--rollout-steps", "4096"]
@@ -703,13 +697,13 @@ def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
 def test_ppo_end_to_end(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script(*_ppo(init), "--imitation-steps", "256", "--finetune-steps", "256",
+    out = run_script(*_ppo(init), "--finetune-steps", "768",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "2",
                      "--bc-steps", "200", "--bc-epochs", "2", "--run-dir", str(run))
     assert out.returncode == 0, out.stderr
     import csv
     rows = list(csv.DictReader(open(run / "progress.csv")))
-    assert [r["phase"] for r in rows] == ["imitation", "finetune"]
+    assert [int(r["update"]) for r in rows] == list(range(1, len(rows) + 1)) and len(rows) >= 2
     ev = run_script("evaluate.py", str(run / "policy.npz"), "--episodes", "1", "--json", str(tmp_path / "e.json"))
     assert ev.returncode == 0, ev.stderr
     report = json.load(open(tmp_path / "e.json"))
@@ -731,7 +725,7 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path, monkeypatch):
     monkeypatch.setattr(ppo, "select_score", score)
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    ppo.main(_cli("ppo.py", [*_ppo(init)[1:], "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps",
+    ppo.main(_cli("ppo.py", [*_ppo(init)[1:], "--finetune-steps", "1024", "--rollout-steps",
                              "256", "--minibatch", "64", "--epochs", "2", "--workers", "1", "--lr", "0.01",
                              "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run)]))
     rows = list(csv.DictReader(open(run / "progress.csv")))
@@ -758,7 +752,7 @@ def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
     import re
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "256",
+    out = run_script(*_ppo(init), "--finetune-steps", "256",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
                      "--bc-steps", "900", "--bc-rounds", "3", "--bc-epochs", "2", "--bc-select",
                      "--select-every", "1", "--select-episodes", "1", "--run-dir", str(run))
@@ -775,20 +769,21 @@ def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
         assert meta["selected_update"] == 1 and meta["selected_score"] == pytest.approx(tuned)
 
 
-@pytest.mark.parametrize("freeze", [False, True])
-def test_ppo_freeze_norm_keeps_the_clones_normaliser(tmp_path, freeze):
-    # --freeze-norm: after the cloning, fine-tuning's rollouts no longer move the normaliser
+@pytest.mark.parametrize("clone", [False, True])
+def test_ppo_normaliser_after_a_cloning_is_the_clones(tmp_path, clone):
+    # after a cloning, fine-tuning's rollouts no longer move the normaliser; without one, they make it
     import torch
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "512",
+    out = run_script(*_ppo(init), "--finetune-steps", "512",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
-                     "--bc-steps", "400", "--bc-rounds", "1", "--bc-epochs", "1", "--run-dir", str(run),
-                     *(["--freeze-norm"] if freeze else []))
+                     "--run-dir", str(run), *(["--bc-steps", "400", "--bc-rounds", "1", "--bc-epochs", "1"] if clone
+                                              else []))
     assert out.returncode == 0, out.stderr
     ck = torch.load(run / "checkpoint.pt", weights_only=True)
-    cloned = int(re.search(r"round 1/1: (\d+) steps", out.stdout).group(1))  # whole episodes, >= 400
-    assert cloned >= 400 and ck["norm_n"] == cloned + (0 if freeze else ck["env_steps"])
+    cloned = int(re.search(r"round 1/1: (\d+) steps", out.stdout).group(1)) if clone else 0  # whole episodes
+    assert ck["norm_n"] == (cloned if clone else ck["env_steps"]) and ck["env_steps"] >= 512
+    assert not clone or cloned >= 400
     mean = go1_env.load_policy(str(run / "policy.npz"))[0]["obs_mean"]
     assert np.allclose(mean, ck["norm_mean"].numpy())
 
@@ -962,7 +957,7 @@ def test_the_recipe_table_is_the_only_source_of_settings():
         flags = {w for w in words if w.startswith("--")}
         assert flags <= {"--task", "--robot", "--seed", "--init", "--workers", "--run-dir", "--resume", "--set"}, flags
         changed = {item.split("=")[0] for item in words[words.index("--set") + 1].split(",")}
-        assert changed <= {"max_env_steps", "n_directions", "n_top", "bc_steps", "bc_rounds", "imitation_steps",
+        assert changed <= {"max_env_steps", "n_directions", "n_top", "bc_steps", "bc_rounds",
                            "finetune_steps", "rollout_steps", "select_episodes"}, changed  # SMOKE's sizes
 
 
@@ -1091,14 +1086,14 @@ def test_ppo_same_seed_same_run_any_worker_count(tmp_path):
     # a rollout is whole episodes in the order of their seeds, however many workers run them
     import csv
     init = _stage1_file(tmp_path / "s1.npz")
-    flags = [*_ppo(init), "--imitation-steps", "256", "--finetune-steps", "256", "--rollout-steps",
+    flags = [*_ppo(init), "--finetune-steps", "768", "--rollout-steps",
              "256", "--minibatch", "64", "--epochs", "2", "--bc-steps", "300", "--bc-rounds", "2"]
     for name in ("1", "2", "3"):
         out = run_script(*flags, "--workers", name, "--run-dir", str(tmp_path / name))
         assert out.returncode == 0, out.stderr
     keys = ["update", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "policy_std"]
     rows = [[[r[k] for k in keys] for r in csv.DictReader(open(tmp_path / n / "progress.csv"))] for n in "123"]
-    assert len(rows[0]) == 2 and rows[0] == rows[1] == rows[2]
+    assert len(rows[0]) >= 2 and rows[0] == rows[1] == rows[2]  # a rollout: under 256 + 300 steps
 
 
 def test_failing_or_dead_worker_stops_the_run():
@@ -1133,13 +1128,12 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--robot", "soft"], "unknown robot"),
     (["--lr", "0"], "must be positive"),
     (["--lr=-1e-3"], "must be positive"),
-    (["--finetune-steps", "-5"], "must be zero or positive"),
-    (["--imitation-steps", "0", "--finetune-steps", "0"], "must be positive"),
+    (["--bc-steps", "-5"], "must be zero or positive"),
+    (["--finetune-steps", "0"], "finetune_steps must be positive"),
     (["--workers", "-2"], "workers must be zero or positive"),
     (["--bc-select", "--bc-steps", "400"], "bc_select needs"),
-    (["--freeze-norm"], "freeze_norm needs"),
     (["--task", "pronk", "--h-until-landing"], "h_until_landing is for the single jumps"),
-    (["--set", "freeze_norm=maybe"], "takes true or false"),
+    (["--set", "bc_select=maybe"], "takes true or false"),
     (["--set", "lr=fast"], "takes a number"),
 ])
 def test_ppo_bad_input(tmp_path, flags, message):
@@ -1512,9 +1506,9 @@ def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
         rows[budget] = [[r[k] for k in keys] for r in _progress(tmp_path / f"ars{budget}")]
     assert 2 == len(rows["1201"]) < len(rows["3601"]) and rows["3601"][:2] == rows["1201"]
     init = _stage1_file(tmp_path / "s1.npz")
-    keys = ["update", "phase", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "select_return"]
+    keys = ["update", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "select_return"]
     for budget in ("512", "1024"):
-        out = run_script(*_ppo(init), "--imitation-steps", "0", "--finetune-steps", budget,
+        out = run_script(*_ppo(init), "--finetune-steps", budget,
                          "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
                          "--select-every", "1", "--select-episodes", "1", "--run-dir", str(tmp_path / f"ppo{budget}"))
         assert out.returncode == 0, out.stderr
@@ -1525,7 +1519,7 @@ def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
 def test_ppo_non_finite_learning_stops_and_keeps_checkpoint(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
-    out = run_script(*_ppo(init), "--lr", "1e30", "--imitation-steps", "2048", "--finetune-steps", "0",
+    out = run_script(*_ppo(init), "--lr", "1e30", "--finetune-steps", "2048",
                      "--rollout-steps", "256", "--minibatch", "64", "--epochs", "2", "--workers", "1",
                      "--run-dir", str(run))
     assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
@@ -1603,11 +1597,9 @@ def _same_stage2_files(a, b):
     return rows[0]
 
 
-@pytest.mark.parametrize("kill_after", [1, 3])  # update 1 ends the imitation (the phase switch); 3 is ordinary
-def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path, kill_after):
-    init = _stage1_file(tmp_path / "s1.npz")
-    flags = [*_ppo(init), "--imitation-steps", "2000", "--imitation-target", "10", "--finetune-steps",
-             "1024", "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
+def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path):
+    init, kill_after = _stage1_file(tmp_path / "s1.npz"), 2
+    flags = [*_ppo(init), "--finetune-steps", "2048", "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
              "--select-every", "2", "--select-episodes", "1"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
@@ -1622,11 +1614,9 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path,
     assert out.returncode == 0, out.stderr
     assert f"resuming {cut} at update {kill_after}" in out.stdout
     rows = _same_stage2_files(whole, cut)
-    assert [r["phase"] for r in rows] == ["imitation"] + ["finetune"] * (len(rows) - 1) and len(rows) >= 4
-    # --select-every 2 scores every second fine-tuning update, and the last
-    n = len(rows) - 1
-    assert [i for i, r in enumerate(rows[1:], 1) if r["select_return"]] == [k for k in range(1, n + 1)
-                                                                           if k % 2 == 0 or k == n]
+    assert len(rows) >= 4  # --select-every 2 scores every second update, and the last
+    n = len(rows)
+    assert [i for i, r in enumerate(rows, 1) if r["select_return"]] == [k for k in range(1, n + 1) if k % 2 == 0 or k == n]
     # a resume with other settings is refused, in one line that names the first difference
     out = run_script(*flags, "--run-dir", str(cut), "--resume", "--lr", "1e-3")
     assert out.returncode == 2 and "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
@@ -1643,7 +1633,7 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path,
 
 def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
-    flags = [*_ppo(init), "--imitation-steps", "0", "--finetune-steps", "512", "--rollout-steps", "256",
+    flags = [*_ppo(init), "--finetune-steps", "512", "--rollout-steps", "256",
              "--minibatch", "64", "--epochs", "1", "--workers", "1", "--bc-steps", "600", "--bc-rounds", "2"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
@@ -1714,7 +1704,7 @@ def test_a_full_disk_stops_with_one_line_and_the_last_checkpoint_intact(tmp_path
                          "--select-episodes", "1")[1:]
     elif learner == "ppo":
         name, main = "checkpoint.pt", lambda a: ppo.main(_cli("ppo.py", a))
-        argv = [*_ppo(init)[1:], "--imitation-steps", "0", "--finetune-steps", "1024", "--rollout-steps", "256",
+        argv = [*_ppo(init)[1:], "--finetune-steps", "1024", "--rollout-steps", "256",
                 "--minibatch", "64", "--epochs", "1", "--workers", "1", "--run-dir", str(run)]
     else:
         run.mkdir()
@@ -1888,7 +1878,9 @@ def test_compare_writes_its_json_and_figure(tmp_path, capsys):
     assert open(fig, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
 
 
-DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0}
+DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0,
+                    "imitation_steps": 0, "freeze_norm": True, "gamma_imitation": 0.9, "imitation_target": 0.1,
+                    "w_a": 0.1, "w_b": 2.0}
 ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {}}  # a run from before a setting came: its value then
 
 
