@@ -56,7 +56,7 @@ RECIPES = {
     "jump_in_place": JUMP,
     # the travel r_d pays is a function of the whole episode, which the value network is shown
     "jump_forward": JUMP | dict(critic_privileged=True),
-    # r_j pays a landed jump by the jumps before it, which the observation does not hold; r_h pays every jump
+    # as jump forward, the critic is shown the travel (r_j pays each jump's length); r_h pays every jump
     "pronk": JUMP | dict(critic_privileged=True, h_until_landing=False),
     # the stage-1 flip fails under small action noise (0.01 -> 61 % landed): cloned without noise in 15
     # longer rounds, the best round kept, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after

@@ -1598,9 +1598,9 @@ def _same_stage2_files(a, b):
 
 
 def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path):
-    init, kill_after = _stage1_file(tmp_path / "s1.npz"), 2
-    flags = [*_ppo(init), "--finetune-steps", "2048", "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1", "--workers", "1",
-             "--select-every", "2", "--select-episodes", "1"]
+    init, kill_after = _stage1_file(tmp_path / "s1.npz"), 3  # update 3 is one that --select-every 2 skips
+    flags = [*_ppo(init), "--finetune-steps", "2048", "--rollout-steps", "256", "--minibatch", "64", "--epochs", "1",
+             "--workers", "1", "--select-every", "2", "--select-episodes", "1"]
     whole, cut = tmp_path / "whole", tmp_path / "cut"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
     for attempt in range(3):  # a very slow machine may run past the update before the kill lands
@@ -1616,7 +1616,8 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path)
     rows = _same_stage2_files(whole, cut)
     assert len(rows) >= 4  # --select-every 2 scores every second update, and the last
     n = len(rows)
-    assert [i for i, r in enumerate(rows, 1) if r["select_return"]] == [k for k in range(1, n + 1) if k % 2 == 0 or k == n]
+    scored = [k for k in range(1, n + 1) if k % 2 == 0 or k == n]
+    assert [i for i, r in enumerate(rows, 1) if r["select_return"]] == scored
     # a resume with other settings is refused, in one line that names the first difference
     out = run_script(*flags, "--run-dir", str(cut), "--resume", "--lr", "1e-3")
     assert out.returncode == 2 and "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
