@@ -90,7 +90,7 @@ train() {
     launch "$dir/stage$n.log" "${cmd[@]}" --workers 1 --run-dir "$dir/stage$n" --resume "${set[@]}" "$@"
   done
 }
-minutes() {  # minutes N LINES...: about how long these runs' budgets take here, $SLOTS at a time
+minutes() {  # minutes N LINES...: about how long these runs' budgets take on a 2-core CPU, $SLOTS at a time
   if [ "$SMOKE" = 1 ] || [ $# -le 1 ]; then echo 0; return; fi
   python -c 'import sys, ars, ppo
 slots, seeds, q1, q2, n, *lines = sys.argv[1:]
