@@ -52,18 +52,22 @@ torch.set_num_threads(1)
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
             critic_privileged=False, h_until_landing=True)
+# Stage 1's jump forward, pronk and flip fail under the cloning's action noise (0.05: jump forward springs
+# seed 2 from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip already at 0.01), and their clones
+# learned the failures: cloned without noise, the best-scored round kept.
+NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
     # the travel r_d pays is a function of the whole episode, which the value network is shown
-    "jump_forward": JUMP | dict(critic_privileged=True),
+    "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True),
     # as jump forward, the critic is shown the travel (r_j pays each jump's length); r_h pays every jump
-    "pronk": JUMP | dict(critic_privileged=True, h_until_landing=False),
-    # the stage-1 flip fails under small action noise (0.01 -> 61 % landed): cloned without noise in 15
-    # longer rounds, the best round kept, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after
-    # 1-3 updates) and 16 k-step rollouts, every update scored on 32 episodes (with 16 it kept a 75 % one)
-    "backflip": JUMP | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, bc_noise=0.0, bc_select=True,
-                            log_std_init=-4.6, lr=2e-5, rollout_steps=16384, finetune_steps=600_000, select_every=1,
-                            select_episodes=32, patience=10, critic_privileged=True, h_until_landing=False),
+    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False),
+    # cloned in 15 longer rounds, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after 1-3
+    # updates) and 16 k-step rollouts, every update scored on 32 episodes (with 16 it kept a 75 % one)
+    "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, log_std_init=-4.6, lr=2e-5,
+                                         rollout_steps=16384, finetune_steps=600_000, select_every=1,
+                                         select_episodes=32, patience=10, critic_privileged=True,
+                                         h_until_landing=False),
 }
 
 
