@@ -111,25 +111,18 @@ BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a succe
 MIN_FLIGHT_RISE = 0.02  # [m]
 
 # --- domain randomisation (Table II; friction is not in it): (nominal, low, high) per quantity --
-RANDOMIZATION = {
-    "leg_mass_scale": (1.0, 0.8, 1.2),  # every leg link's mass (and inertia), drawn per link
-    "payload_mass": (0.0, 0.0, 4.0),  # [kg] added mass, a fixed link on the trunk
-    "payload_x": (0.0, -0.2, 0.2),  # [m] its offset from the trunk origin
-    "payload_z": (0.0, -0.2, 0.2),  # [m]
-    "spring_k_scale": (1.0, 0.7, 1.3),  # spring stiffness
-    "spring_c_scale": (1.0, 0.7, 1.3),  # spring damping
-    "friction": (1.0, 0.5, 1.0),  # ground lateral friction
-}
+RANDOMIZATION = {"leg_mass_scale": (1.0, 0.8, 1.2),  # every leg link's mass (and inertia), drawn per link
+                 "payload_mass": (0.0, 0.0, 4.0),  # [kg] added mass, a fixed link on the trunk
+                 "payload_x": (0.0, -0.2, 0.2), "payload_z": (0.0, -0.2, 0.2),  # [m] its offset from the trunk origin
+                 "spring_k_scale": (1.0, 0.7, 1.3), "spring_c_scale": (1.0, 0.7, 1.3),  # spring stiffness, damping
+                 "friction": (1.0, 0.5, 1.0)}  # ground lateral friction
 PAYLOAD_BOX = 0.06  # [m] side of the payload cube (its inertia and its picture in renders)
 
 
 def draw_randomization(rng, n_leg_links=16):
     """One robot drawn from the ranges: a scale per leg link, one value for each other quantity."""
-    out = {}
-    for name, (_, lo, hi) in RANDOMIZATION.items():
-        size = n_leg_links if name == "leg_mass_scale" else None
-        out[name] = rng.uniform(lo, hi, size).tolist() if size else float(rng.uniform(lo, hi))
-    return out
+    return {name: rng.uniform(lo, hi, n_leg_links).tolist() if name == "leg_mass_scale" else float(rng.uniform(lo, hi))
+            for name, (_, lo, hi) in RANDOMIZATION.items()}
 
 
 # per task: (time limit [s], tilt termination, upper bound of the rear thigh target [rad]). The authors' 3 s for the
@@ -197,8 +190,7 @@ class Go1Env:
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.max_steps = int(round(time_limit / POLICY_DT))
-        self.rng = np.random.default_rng(seed)
-        self.rand_rng = np.random.default_rng([seed, 1])  # robot draws, apart from the noise stream
+        self.rng, self.rand_rng = np.random.default_rng(seed), np.random.default_rng([seed, 1])  # noise; robot draws
         self.spring_params = spring_params or SpringParams()
         self.springs = Springs(self.spring_params)
         self.rand = None
@@ -208,7 +200,6 @@ class Go1Env:
         self.act_low = np.array([HIP_RANGE[0], THIGH_RANGE[0], calf[0]] * 2)
         self.act_high = np.array([HIP_RANGE[1], THIGH_RANGE[1], calf[1], HIP_RANGE[1], rear_thigh_high, calf[1]])
         self.home_action = self.joints_to_action(HOME_Q)
-
         self.p = _Client(pybullet.GUI if render else pybullet.DIRECT)
         self._build_world()
 
@@ -264,15 +255,11 @@ class Go1Env:
                 f'<origin xyz="0 0 0" rpy="0 0 0"/><mass value="{m!r}"/><inertia ixx="{inertia!r}" ixy="0" '
                 f'ixz="0" iyy="{inertia!r}" iyz="0" izz="{inertia!r}"/></inertial><visual><geometry>'
                 f'<box size="{side} {side} {side}"/></geometry><material name="black"/></visual></link>\n</robot>')
-        with open(URDF_PATH) as f:
-            text = f.read().replace("</robot>", link)
-        fd, path = tempfile.mkstemp(suffix=".urdf", prefix="go1_payload_")
-        try:
-            with os.fdopen(fd, "w") as f:
-                f.write(text)
+        with tempfile.TemporaryDirectory(prefix="go1_payload_") as folder:
+            path = os.path.join(folder, "go1.urdf")
+            with open(URDF_PATH) as nominal, open(path, "w") as f:
+                f.write(nominal.read().replace("</robot>", link))
             robot = p.loadURDF(path, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
-        finally:
-            os.unlink(path)
         # without a collision shape PyBullet cannot derive the payload's inertia; set it
         p.changeDynamics(robot, p.getNumJoints(robot) - 1, localInertiaDiagonal=[inertia] * 3)
         return robot
@@ -306,8 +293,7 @@ class Go1Env:
     # --- episode -------------------------------------------------------------------------------
     def reset(self, seed=None):
         if seed is not None:
-            self.rng = np.random.default_rng(seed)
-            self.rand_rng = np.random.default_rng([seed, 1])
+            self.rng, self.rand_rng = np.random.default_rng(seed), np.random.default_rng([seed, 1])
         if self.randomize:
             self.rand = draw_randomization(self.rand_rng)
             self._build_world(self.rand)  # a new robot: rebuild and settle it (about 25 ms)
@@ -379,10 +365,8 @@ class Go1Env:
             raise ValueError(f"action must have shape ({ACT_DIM},), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()}")
-        if landing:
-            q_ref, kp, kd = HOME_Q.tolist(), self.kp_land, self.kd_land
-        else:
-            q_ref, kp, kd = self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist(), self.kp, self.kd
+        q_ref = HOME_Q.tolist() if landing else self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist()
+        kp, kd = (self.kp_land, self.kd_land) if landing else (self.kp, self.kd)
         energy, t0 = 0.0, self.t * POLICY_DT
         for i in range(ACTION_REPEAT):
             tau = self._physics_step(q_ref, kp, kd)
@@ -453,10 +437,9 @@ class Go1Env:
         tau6 = symmetric(self._tau)
         delta = np.zeros(6) if self._prev_tau6 is None else tau6 - self._prev_tau6
         self._prev_tau6 = tau6
-        landed = None
-        if len(self.apex_heights) > self._jumps_rewarded:  # a jump landed during this step
-            self._jumps_rewarded = len(self.apex_heights)
-            landed = [(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
+        landed = ([(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
+                  if len(self.apex_heights) > self._jumps_rewarded else None)  # a jump landed during this step
+        self._jumps_rewarded = len(self.apex_heights)
         forward, d_bar, drift = self.x - self.x0, self.m_max_forward, abs(self.x - self.x0)
         c = self.reward_c
         if c.get("d_until_landing"):  # jump forward: the travel is held from the first touchdown on (rewards.py)
@@ -472,15 +455,13 @@ class Go1Env:
 
     def episode_metrics(self, terminated=None):
         """The episode's metrics so far (see the module docstring)."""
-        if terminated is None:
-            terminated = self.terminated
+        terminated = self.terminated if terminated is None else terminated
         rotation = self.pitch_unwrapped - self.pitch0
-        first_flight = self.jump_distances[0] if self.jump_distances else 0.0
         success = (not terminated and self.upright() > MIN_UPRIGHT
                    and (self.task_name != "backflip" or -rotation >= BACKFLIP_MIN_ROTATION)
                    and (self.task_name not in ("jump_in_place", "jump_forward") or len(self.apex_heights) >= 1))
         return {"max_height": float(self.m_max_z),
-                "distance": float(self.x - self.x0 if self.task_name == "pronk" else first_flight),
+                "distance": float(self.x - self.x0 if self.task_name == "pronk" else (self.jump_distances or [0.0])[0]),
                 "landing_force": float(self.m_landing_force), "rotation": float(rotation),
                 "jumps": len(self.apex_heights), "success": bool(success),
                 "apex_heights": [float(h) for h in self.apex_heights],
@@ -503,20 +484,18 @@ BACKFLIP_TUCK_UNTIL = 1.2
 
 
 class LowPassFilter:
-    """Second-order IIR low-pass per action dimension, direct form I."""
+    """Second-order IIR low-pass per action dimension, direct form I, with BUTTER_B and BUTTER_A (a[0] = 1)."""
 
-    def __init__(self, initial, b=BUTTER_B, a=BUTTER_A):
-        self.b, self.a = np.asarray(b), np.asarray(a)
+    def __init__(self, initial):
         self.reset(initial)
 
     def reset(self, initial):
         x0 = np.array(initial, dtype=float)
-        self.x = [x0.copy(), x0.copy()]  # x[k-1], x[k-2]
-        self.y = [x0.copy(), x0.copy()]  # y[k-1], y[k-2]
+        self.x, self.y = [x0.copy(), x0.copy()], [x0.copy(), x0.copy()]  # x[k-1], x[k-2] and y[k-1], y[k-2]
 
     def __call__(self, x):
-        b, a = self.b, self.a
-        y = (b[0] * x + b[1] * self.x[0] + b[2] * self.x[1] - a[1] * self.y[0] - a[2] * self.y[1]) / a[0]
+        b, a = BUTTER_B, BUTTER_A
+        y = b[0] * x + b[1] * self.x[0] + b[2] * self.x[1] - a[1] * self.y[0] - a[2] * self.y[1]
         self.x = [np.array(x, dtype=float), self.x[0]]
         self.y = [y, self.y[0]]
         return y
@@ -526,21 +505,18 @@ def stage1_action(params, obs):
     """Eq. (1) on a 15-D observation: a = W s_n + b, s_n = (s - mean) / std, clipped to [-1, 1] (or a hidden
     tanh layer's W1 tanh(W0 s_n + b0) + b1 in place of W s_n + b: the exercise of Sec. IV-B)."""
     s = (np.asarray(obs)[:OBS_DIM] - params["obs_mean"]) / params["obs_std"]
-    if "W" not in params:
-        return np.clip(mlp_forward(network_layers(params), s), -1.0, 1.0)
-    return np.clip(params["W"] @ s + params["b"], -1.0, 1.0)
+    a = params["W"] @ s + params["b"] if "W" in params else mlp_forward(network_layers(params), s)
+    return np.clip(a, -1.0, 1.0)
 
 
 class Stage1Controller:
-    """The whole stage-1 controller (Sec. II-C); act(obs, info) -> (action, env.step's landing flag).
-
+    """The whole stage-1 controller (Sec. II-C); act(obs, info) -> (action, env.step's landing flag):
       takeoff  the policy through the 3 Hz filter, normal gains
       flight   from no foot touching and hdot > FLIGHT_MIN_HDOT: the homing pose (pronk: the last take-off
                action until the apex, hdot <= 0; back-flip: BACKFLIP_TUCK until BACKFLIP_TUCK_UNTIL turned)
       landing  from hdot < 0 and a foot touching: the homing pose to the end, soft gains but for the back-flip
                (the pronk goes straight back to take-off instead, the filter restarted at the homing action)
-    low_pass=False: no filter; selector=False: the policy acts throughout, normal gains (exercises, not the paper).
-    """
+    low_pass=False: no filter; selector=False: the policy acts throughout, normal gains (exercises, not the paper)."""
 
     def __init__(self, params, home_action, task, low_pass=True, selector=True):
         check_task(task)
@@ -583,11 +559,10 @@ class Stage1Controller:
 # --- stage 2's network as a controller ----------------------------------------------------------
 def mlp_forward(layers, x):
     """A [64, 64] tanh network's output (Sec. IV-A): layers [(W, b), ...], tanh between them."""
-    for i, (W, b) in enumerate(layers):
-        x = W @ x + b
-        if i < len(layers) - 1:
-            x = np.tanh(x)
-    return x
+    for W, b in layers[:-1]:
+        x = np.tanh(W @ x + b)
+    W, b = layers[-1]
+    return W @ x + b
 
 
 class NetworkController:
@@ -686,9 +661,8 @@ def robot_springs(robot, given, base=None):
 
 def with_springs(cfg, springs):
     """Settings (a namespace) with the spring flags filled in from springs (unchanged for the rigid robot)."""
-    if springs is None:
-        return cfg
-    return SimpleNamespace(**vars(cfg) | {flag: getattr(springs, field) for flag, field in SPRING_FLAGS.items()})
+    return cfg if springs is None else SimpleNamespace(
+        **vars(cfg) | {flag: getattr(springs, field) for flag, field in SPRING_FLAGS.items()})
 
 
 def robot_config(springs):

@@ -1,6 +1,6 @@
-"""Reward terms of the paper (Sec. III-D, Tables III and IV; pronk and back-flip: Appendix B), pure numpy, one
-function per term. Every reward is a total plus a dict of its named terms, so each term can be logged and tested
-without PyBullet. The constants live in two tables, STAGE1 (Table III) and STAGE2 (Table IV).
+"""Reward terms of the paper (Sec. III-D, Tables III and IV; pronk and back-flip: Appendix B), pure numpy. Every
+reward is a total plus a dict of its named terms, so each term can be logged and tested without PyBullet. The
+constants live in two tables, STAGE1 (Table III) and STAGE2 (Table IV).
 
 Kernel (Eq. (3)): g(x) = a exp(-b |x|); stage 1's pitch and drift use a exp(-x^2 / b), as the authors' code did.
 Normalisation (Eq. (4)): h_n = clip(h_bar / h_max, 0, 1), d_n likewise; h_bar is the trunk's rise over its start
@@ -15,29 +15,21 @@ import numpy as np
 
 # --- Table III: stage-1 (ARS) constants ----------------------------------------------------------
 STAGE1 = {
-    "jump_in_place": dict(
-        h_max=0.9,  # h_f [m] cap on the trunk's rise over its start height
-        a_theta=0.3, b_theta=0.0225,  # pitch kernel a exp(-theta^2 / b) (authors' code; b = 0.15^2)
-        a_d=0.05, b_d=0.05,  # drift kernel a exp(-d^2 / b) on the largest |x| reached [m]
-        c_h=0.7, b=0.1, q=0.08, m=0.064,  # height weight c_h; bonus b, penalty q + m h_n (Eq. (6))
-    ),
-    "jump_forward": dict(
-        h_max=0.3, a_theta=0.25, b_theta=0.0225, d_max=1.3, c_d=0.5,  # h_f [m], d_f [m], c_d weighs d_n
-        c_h=0.25,  # Table III prints 25, a typo: the authors' code has 0.25 (25 swamps the rest)
-        b=0.1, q=0.08, m=0.096,  # Eq. (7)'s bonus and penalty, on h_n + d_n
-    ),
+    "jump_in_place": dict(h_max=0.9,  # h_f [m] cap on the trunk's rise over its start height
+                          a_theta=0.3, b_theta=0.0225,  # pitch kernel a exp(-theta^2 / b) (authors' code; b = 0.15^2)
+                          a_d=0.05, b_d=0.05,  # drift kernel a exp(-d^2 / b) on the largest |x| reached [m]
+                          c_h=0.7, b=0.1, q=0.08, m=0.064),  # height weight c_h; bonus b, penalty q + m h_n (Eq. (6))
+    "jump_forward": dict(h_max=0.3, a_theta=0.25, b_theta=0.0225, d_max=1.3, c_d=0.5,  # h_f, d_f [m]; c_d weighs d_n
+                         c_h=0.25,  # Table III prints 25, a typo: the authors' code has 0.25 (25 swamps the rest)
+                         b=0.1, q=0.08, m=0.096),  # Eq. (7)'s bonus and penalty, on h_n + d_n
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
-    "pronk": dict(
-        # p_sj = w_h h_n + w_d d_n per jump: the authors' 0.3 min(apex, 0.45)/0.45 + 0.7 min(d, 0.6)/0.6 [m]
-        w_h=0.3, h_max=0.45, w_d=0.7, d_max=0.6, good=0.7,  # a jump with p_sj >= good counts in c_j (authors)
-        # chosen here (the paper gives no values): the weights of r_avg and of the total
-        a_theta=0.3, b_theta=0.0225, w_t=0.5, w_s=0.5, k=0.5, w_avg=1.0, w_max=0.5, w_c=0.1, b=0.2,
-    ),
-    "backflip": dict(
-        # authors: h = clip(max z - 0.3, 0, 0.4) / 0.4, theta_n = max backward pitch / (2 pi),
-        # R = 0.4 theta_n + 0.4 h + h theta_n + 0.2 without early termination
-        z_ref=0.3, h_max=0.4, w_h=0.4, w_theta=0.4, w_h_theta=1.0, b=0.2,
-    ),
+    # pronk: p_sj = w_h h_n + w_d d_n per jump, the authors' 0.3 min(apex, 0.45)/0.45 + 0.7 min(d, 0.6)/0.6 [m]
+    "pronk": dict(w_h=0.3, h_max=0.45, w_d=0.7, d_max=0.6, good=0.7,  # a jump with p_sj >= good counts in c_j (authors)
+                  # chosen here (the paper gives no values): the weights of r_avg and of the total
+                  a_theta=0.3, b_theta=0.0225, w_t=0.5, w_s=0.5, k=0.5, w_avg=1.0, w_max=0.5, w_c=0.1, b=0.2),
+    # back-flip, the authors': h = clip(max z - 0.3, 0, 0.4) / 0.4, theta_n = max backward pitch / (2 pi),
+    # R = 0.4 theta_n + 0.4 h + h theta_n + 0.2 without early termination
+    "backflip": dict(z_ref=0.3, h_max=0.4, w_h=0.4, w_theta=0.4, w_h_theta=1.0, b=0.2),
 }
 
 # Back-flip, changed here from the authors' (measured, see NOTES.md): their b = 0.2, paid to every episode without
@@ -48,35 +40,27 @@ STAGE1["backflip"].update(b=1.0, b_landed_only=True)
 
 # --- Table IV: stage-2 (PPO) constants -----------------------------------------------------------
 STAGE2 = {
-    "jump_in_place": dict(
-        a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on absolute trunk height [m] (a_h, h_min changed below)
-        a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
-        a_d=6.5e-4, b_d=40.0,  # r_d = g_d(d), d = horizontal drift [m] (changed below)
-        a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
-        a_theta=4.2e-3, b_theta=26.0,  # r_theta = g_theta(theta) [rad]
-        m=0.25,  # end penalty -m h_bar on early termination
-    ),
-    "jump_forward": dict(
-        a_h=6.5e-3, h_min=0.29, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # a_h, h_min changed below
-        k_d=1.52e-2, d_max=1.3,  # r_d = k_d d, d = travel clipped to [0, d_max] [m] (d_max changed below)
-        a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
-        b=0.025,  # end bonus b (h_bar + d_bar) without early termination
-    ),
+    "jump_in_place": dict(a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on trunk height z [m] (a_h, h_min changed below)
+                          a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
+                          a_d=6.5e-4, b_d=40.0,  # r_d = g_d(d), d = horizontal drift [m] (changed below)
+                          a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
+                          a_theta=4.2e-3, b_theta=26.0,  # r_theta = g_theta(theta) [rad]
+                          m=0.25),  # end penalty -m h_bar on early termination
+    "jump_forward": dict(a_h=6.5e-3, h_min=0.29, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # a_h, h_min changed below
+                         k_d=1.52e-2, d_max=1.3,  # r_d = k_d clip(d, 0, d_max), d the travel [m] (d_max changed below)
+                         a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
+                         b=0.025),  # end bonus b (h_bar + d_bar) without early termination
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
-    "pronk": dict(
-        a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)
-        a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
-        a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
-        # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s). With w_j 0.05 at
-        # first, a robot standing still for 6 s earned 6.6 and the stage-1 pronk 4.3 (measured): 1.0 per good jump
-        # makes the pronk worth more than standing.
-        w_j=1.0, l_j=0.5, good=0.5,
-    ),
-    "backflip": dict(
-        a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
-        a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
-        w_bonus=1.0,  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
-    ),
+    "pronk": dict(a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)
+                  a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
+                  a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
+                  # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s). With w_j 0.05
+                  # at first, a robot standing still for 6 s earned 6.6 and the stage-1 pronk 4.3 (measured): 1.0 per
+                  # good jump makes the pronk worth more than standing.
+                  w_j=1.0, l_j=0.5, good=0.5),
+    "backflip": dict(a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
+                     a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
+                     w_bonus=1.0),  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
 }
 
 # Jump in place, changed here from Table IV (a_h 0.01, h_min 0.29; measured, see NOTES.md): those pay the standing
@@ -118,35 +102,14 @@ def normalise(x, x_max):
 
 
 # --- stage 1: sparse end-of-episode rewards ------------------------------------------------------
-def r_end_jip(h_n, theta_bar, d_bar, c):
-    """[g_theta(theta_bar) + g_d(d) + c_h] h_n (Eq. (6))."""
-    return (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"])
-            + gauss_kernel(d_bar, c["a_d"], c["b_d"]) + c["c_h"]) * h_n
-
-
-def r_bonus_jip(h_n, early, c):
-    """+b h_n without early termination, -(q + m h_n) otherwise (Eq. (6))."""
-    return -(c["q"] + c["m"] * h_n) if early else c["b"] * h_n
-
-
-def r_end_jf(h_n, theta_bar, d_n, c):
-    """[g_theta(theta_bar) + c_d d_n + c_h] h_n (Eq. (7))."""
-    return (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + c["c_d"] * d_n + c["c_h"]) * h_n
-
-
-def r_bonus_jf(h_n, d_n, early, c):
-    """+b (h_n + d_n) without early termination, -(q + m (h_n + d_n)) otherwise (Eq. (7))."""
-    return -(c["q"] + c["m"] * (h_n + d_n)) if early else c["b"] * (h_n + d_n)
-
-
 def p_single_jump(apex_rise, distance, c):
     """Eq. (13): p_sj = w_h h_n + w_d d_n for one jump (Appendix B-1)."""
     return c["w_h"] * normalise(apex_rise, c["h_max"]) + c["w_d"] * normalise(distance, c["d_max"])
 
 
 def jump_entropy(p):
-    """S(p_j): entropy of the jump performances normalised to sum 1, over log n: in [0, 1], 1 if every jump is
-    alike; 0 for fewer than two jumps or all-zero jumps."""
+    """S(p_j): entropy of the jump performances normalised to sum 1, over log n, in [0, 1]: 1 if every jump is
+    alike, 0 for fewer than two jumps or all-zero jumps."""
     p = np.asarray(p, dtype=float)
     if p.size < 2 or p.sum() <= 0.0:
         return 0.0
@@ -179,30 +142,25 @@ def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
 def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
                   max_z=0.0, back_pitch=0.0, landed=False, c=None):
     """Sparse stage-1 reward at the episode's end: (total, terms). c: the constants (default STAGE1[task]).
-
-    rise       largest rise of the trunk over its start height [m] (h_bar)
-    theta_bar  largest |pitch| over the episode [rad]
-    drift      largest horizontal distance from the start [m] (jump in place's d)
-    forward    largest forward travel of the trunk [m] (jump forward's d_bar)
-    early      True if the episode ended by early termination
-    pronk: apex_rises, jump_distances per counted jump [m], t_n = episode time / time limit;
-    back-flip: max_z [m], back_pitch largest backward rotation [rad], landed: the flip ended as a success.
-    """
-    if task not in STAGE1:
-        raise ValueError(f"no stage-1 reward for task {task!r}; known: {sorted(STAGE1)}")
+    rise: the trunk's largest rise over its start height (h_bar); theta_bar: largest |pitch| [rad]; drift: largest
+    horizontal distance from the start (jump in place's d); forward: largest forward travel (jump forward's d_bar) [m];
+    early: ended by early termination. Pronk: apex_rises, jump_distances per counted jump [m], t_n = episode time
+    / time limit; back-flip: max_z [m], back_pitch: largest backward rotation [rad], landed: the flip succeeded."""
     c = STAGE1[task] if c is None else c
-    if task == "jump_in_place":
-        # not in the paper: the drift enters the kernel in metres, as the authors' code did,
-        # because Table III gives no d_max for jumping in place.
-        h_n = normalise(rise, c["h_max"])
-        terms = {"r_end": r_end_jip(h_n, theta_bar, drift, c), "r_bonus": r_bonus_jip(h_n, early, c)}
-    elif task == "jump_forward":
-        h_n, d_n = normalise(rise, c["h_max"]), normalise(forward, c["d_max"])
-        terms = {"r_end": r_end_jf(h_n, theta_bar, d_n, c), "r_bonus": r_bonus_jf(h_n, d_n, early, c)}
-    elif task == "pronk":
+    if task == "pronk":
         terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
-    else:  # backflip
+    elif task == "backflip":
         terms = stage1_reward_backflip(max_z, back_pitch, early, landed, c)
+    else:  # the jumps: r_end = [g_theta(theta_bar) + r_d + c_h] h_n; r_bonus = b x, or -(q + m x) if early
+        h_n = normalise(rise, c["h_max"])
+        if task == "jump_in_place":  # Eq. (6): r_d = g_d(d), x = h_n. Not in the paper: the drift enters the kernel
+            # in metres, as the authors' code did, because Table III gives no d_max for jumping in place.
+            r_d, x = gauss_kernel(drift, c["a_d"], c["b_d"]), h_n
+        else:  # Eq. (7): r_d = c_d d_n, x = h_n + d_n
+            d_n = normalise(forward, c["d_max"])
+            r_d, x = c["c_d"] * d_n, h_n + d_n
+        terms = {"r_end": (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + r_d + c["c_h"]) * h_n,
+                 "r_bonus": -(c["q"] + c["m"] * x) if early else c["b"] * x}
     return sum(terms.values()), terms
 
 
@@ -241,16 +199,6 @@ def r_theta(theta, c):
     return kernel(theta, c["a_theta"], c["b_theta"])
 
 
-def r_bonus2_jip(h_bar, early, c):
-    """Eq. (12), jump in place: 0 without early termination, -m h_bar otherwise."""
-    return -c["m"] * h_bar if early else 0.0
-
-
-def r_bonus2_jf(h_bar, d_bar, early, c):
-    """Eq. (12), jump forward: b (h_bar + d_bar) without early termination, 0 otherwise."""
-    return 0.0 if early else c["b"] * (h_bar + d_bar)
-
-
 def r_p(energy, c):
     """Eq. (15): g_p(E), little motor energy [J] per step (Appendix B-1)."""
     return kernel(energy, c["a_p"], c["b_p"])
@@ -264,37 +212,27 @@ def r_j(p_jumps, c):
     return c["w_j"] * float(np.mean(p_jumps)) * (jump_entropy(p_jumps) + c["l_j"])
 
 
-def r_theta_backflip(back_pitch, c):
-    """a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1) (Appendix B-2, after Eq. (16))."""
-    return c["a_theta"] * normalise(back_pitch, 2 * math.pi)
-
-
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
     """Dense stage-2 reward of one policy step: (total, terms), Eq. (8). c: the constants (default STAGE2[task]).
-
     h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal distance from
     the start (None: not paid yet); forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
     done: this is the last step; early: it ended by early termination; h_bar, d_bar: the episode's
     largest height [m] and forward travel [m] so far. Pronk: energy [J] of the step and, on the step
     a jump lands, landed_jumps = [(apex rise, distance), ...] of the episode so far. Back-flip:
-    back_pitch, max_back_pitch [rad] backward rotation now and its largest so far.
-    """
-    if task not in STAGE2:
-        raise ValueError(f"no stage-2 reward for task {task!r}; known: {sorted(STAGE2)}")
+    back_pitch, max_back_pitch [rad] backward rotation now and its largest so far."""
     c = STAGE2[task] if c is None else c
-    terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c)}
-    if task == "backflip":  # Appendix B-2: no r_d; pitch rewarded, not penalised; the bonus of Eq. (17)
-        terms["r_theta"] = r_theta_backflip(back_pitch, c)
-        paid = done and not early
-        terms["r_bonus"] = c["w_bonus"] * h_bar * normalise(max_back_pitch, 2 * math.pi) if paid else 0.0
+    # the back-flip's r_theta rewards the pitch, not penalises it: a_theta theta_n, theta_n = clip(backward rotation
+    # / 2 pi, 0, 1) (Appendix B-2, after Eq. (16))
+    theta_term = c["a_theta"] * normalise(back_pitch, 2 * math.pi) if task == "backflip" else r_theta(theta, c)
+    terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c), "r_theta": theta_term}
+    if task == "backflip":  # Appendix B-2: no r_d; the bonus of Eq. (17)
+        terms["r_bonus"] = c["w_bonus"] * h_bar * normalise(max_back_pitch, 2 * math.pi) if done and not early else 0.0
     elif task == "pronk":  # not in the paper: Eq. (8) without r_d and r_bonus (one jump's terms), r_p and r_j added
         p_jumps = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
-        terms |= {"r_theta": r_theta(theta, c), "r_p": r_p(energy, c), "r_j": r_j(p_jumps, c)}
-    elif task == "jump_in_place":
-        terms |= {"r_theta": r_theta(theta, c), "r_d": r_d_jip(drift, h_bar, c),
-                  "r_bonus": r_bonus2_jip(h_bar, early, c) if done else 0.0}
-    else:
-        terms |= {"r_theta": r_theta(theta, c), "r_d": r_d_jf(forward, c),
-                  "r_bonus": r_bonus2_jf(h_bar, d_bar, early, c) if done else 0.0}
+        terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_jumps, c)}
+    elif task == "jump_in_place":  # Eq. (12): the end penalty -m h_bar on early termination
+        terms |= {"r_d": r_d_jip(drift, h_bar, c), "r_bonus": -c["m"] * h_bar if done and early else 0.0}
+    else:  # Eq. (12): the end bonus b (h_bar + d_bar) without early termination
+        terms |= {"r_d": r_d_jf(forward, c), "r_bonus": c["b"] * (h_bar + d_bar) if done and not early else 0.0}
     return sum(terms.values()), terms

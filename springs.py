@@ -1,16 +1,12 @@
 """Parallel springs on the Go1's sagittal joints (paper Appendix A), pure numpy.
 
-A spring sits beside each thigh and calf motor and acts on the *measured* joint angle:
-
-    tau_s = -k (q - q0) - c qdot
-
+A spring sits beside each thigh and calf motor and acts on the *measured* joint angle, tau_s = -k (q - q0) - c qdot
 (Appendix A writes k (q_ref - q0) + c qdot_ref: the commanded angle and the opposite sign; a physical spring
 feels the measured angle and pushes back.) It is compression-only: the thigh spring pushes back only while
 q >= q0 (thigh swung back past its rest angle, the leg crouched), the calf spring only while q <= q0 (knee
 folded past its rest angle); on the other side k = c = 0. The spring torque is added to the clipped motor
 torque and is itself not clipped. At the homing calf angle -pi/2, 0.3 rad past the calf's rest angle, the
 calf spring (k 30 N m/rad) is preloaded with 30 * 0.3 = +9 N m.
-
 Joint order is the robot's: FR, FL, RR, RL legs, each (hip, thigh, calf), 12 joints in all.
 
     python springs.py           # prints the torque-angle curve of thigh and calf
@@ -19,8 +15,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-
-THIGH, CALF = 1, 2  # the FR leg's thigh and calf in the 12 joints
 
 
 @dataclass
@@ -61,15 +55,11 @@ class Springs:
                 for qi, qdi, (k, c, q0, s) in zip(q, qdot, self._rows)]
 
 
-def main():
-    springs, still = Springs(), np.zeros(12)  # qdot = 0
+if __name__ == "__main__":
+    springs, still = Springs(), np.zeros(12)  # qdot = 0; tau[1], tau[2]: the FR leg's thigh and calf
     print("angle [rad]   thigh tau [N m]   calf tau [N m]   (qdot = 0)")
     for q_thigh, q_calf in zip(np.linspace(0.0, 1.6, 9), np.linspace(-2.6, -0.9, 9)):
         tau = springs.torque(np.tile([0.0, q_thigh, q_calf], 4), still)
-        print(f"thigh {q_thigh:5.2f} -> {tau[THIGH]:7.2f}     calf {q_calf:5.2f} -> {tau[CALF]:7.2f}")
+        print(f"thigh {q_thigh:5.2f} -> {tau[1]:7.2f}     calf {q_calf:5.2f} -> {tau[2]:7.2f}")
     tau = springs.torque(np.tile([0.0, math.pi / 4, -math.pi / 2], 4), still)  # the homing pose
-    print(f"calf preload at homing: {tau[CALF]:+.2f} N m")
-
-
-if __name__ == "__main__":
-    main()
+    print(f"calf preload at homing: {tau[2]:+.2f} N m")

@@ -351,14 +351,18 @@ def test_stage2_terms_by_hand():
     dtau = np.array([3.0, 4.0, 0, 0, 0, 0])
     assert rewards.r_s(dtau, c) == pytest.approx(3e-3 * math.exp(-0.1 * 5.0))
     assert rewards.r_theta(-0.1, c) == pytest.approx(4.2e-3 * math.exp(-2.6))
-    assert rewards.r_bonus2_jip(1.1, True, c) == pytest.approx(-0.25 * 1.1)
-    assert rewards.r_bonus2_jip(1.1, False, c) == 0.0
+
+    def r_bonus(task, early, h_bar, d_bar=0.0):  # Eq. (12), on the last step
+        terms = rewards.stage2_reward(task, 0.5, 0.0, None, 0.0, np.zeros(6), 0.0, True, early, h_bar, d_bar)[1]
+        return terms["r_bonus"]
+    assert r_bonus("jump_in_place", True, 1.1) == pytest.approx(-0.25 * 1.1)
+    assert r_bonus("jump_in_place", False, 1.1) == 0.0
     cf = rewards.STAGE2["jump_forward"]
     assert rewards.r_d_jf(0.7, cf) == pytest.approx(1.52e-2 * 0.7)
     assert rewards.r_d_jf(2.5, cf) == pytest.approx(1.52e-2 * 2.0)  # d_max 2.0, changed from Table IV's 1.3
     assert rewards.r_h(0.40, cf) == 0.0 and rewards.r_h(0.8, cf) == pytest.approx(0.02 * 0.8)  # h_min 0.45, a_h 0.02
-    assert rewards.r_bonus2_jf(1.0, 1.2, False, cf) == pytest.approx(0.025 * 2.2)
-    assert rewards.r_bonus2_jf(1.0, 1.2, True, cf) == 0.0
+    assert r_bonus("jump_forward", False, 1.0, 1.2) == pytest.approx(0.025 * 2.2)
+    assert r_bonus("jump_forward", True, 1.0, 1.2) == 0.0
     total, terms = rewards.stage2_reward("jump_forward", h=0.5, f=900.0, drift=0.3, forward=0.3,
                                          delta_tau=np.zeros(6), theta=0.0, done=True, early=False,
                                          h_bar=1.0, d_bar=1.2)
@@ -1379,8 +1383,10 @@ def test_env_pays_the_changed_stage1_reward(monkeypatch):
         total, info = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=0)[:2]
         h_n, d_n = rewards.normalise(env.m_max_z - env.z0, c["h_max"]), rewards.normalise(env.m_max_forward, c["d_max"])
         early = info["reason"] != "time limit"
-        expected = rewards.r_end_jf(h_n, env.m_max_abs_pitch, d_n, c) + rewards.r_bonus_jf(h_n, d_n, early, c)
-        assert total == pytest.approx(expected)
+        g_theta = rewards.gauss_kernel(env.m_max_abs_pitch, c["a_theta"], c["b_theta"])
+        r_end = (g_theta + c["c_d"] * d_n + c["c_h"]) * h_n
+        r_bonus = -(c["q"] + c["m"] * (h_n + d_n)) if early else c["b"] * (h_n + d_n)  # Eq. (7)
+        assert total == pytest.approx(r_end + r_bonus)
         paid[reward], motion[reward] = total, (env.m_max_z, env.m_max_forward)
         env.close()
     assert motion[""] == motion["h_max=0.6,d_max=2.0"]
