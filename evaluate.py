@@ -36,9 +36,8 @@ def policy_env(path, springs=None, **kw):
 
 
 def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, springs=None):
-    """`episodes` episodes, with observation noise as in training, on seeds seed, seed+1, ..., which training never
-    uses (common.train_seed). -> the JSON report: {"task", "robot", "stage", "policy", ..., "episodes": [metrics +
-    "trajectory": rows (t, x, z, pitch) at 100 Hz], "summary": {metric: {"mean", "std"}}}."""
+    """Episodes with observation noise as in training, on seeds seed, seed+1, ... (never training's) -> the JSON
+    report: {"task", ..., "episodes": [metrics + "trajectory": rows (t, x, z, pitch) at 100 Hz], "summary"}."""
     meta, env, controller = policy_env(path, springs, obs_noise=obs_noise, randomize=randomize)
     eps = []
     for i in range(episodes):
@@ -54,19 +53,6 @@ def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, spri
             "randomize": randomize, "spring_params": springs_used, "episodes": eps, "summary": summary}
 
 
-def print_table(report):
-    s, standing = report["summary"], go1_env.STANDING_Z[report["robot"]]
-    print(f"{report['task']} / {report['robot']} / stage {report['stage']}: {len(report['episodes'])} episodes\n"
-          f"max_height: the highest trunk height [m] (standing: {standing:.2f} m); distance: the first flight's travel "
-          "from take-off to touchdown [m] (pronk: the episode's); landing_force [N]; rotation: the pitch turned [rad]; "
-          "jumps: flights of 50 ms or more that rise 2 cm (a bounce after the landing counts); success: no fall, "
-          "upright at the end, and a counted jump (jump in place, jump forward) or a whole flip (back-flip); "
-          "return: the reward of the file's stage; std: the spread over the episodes")
-    print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
-    for key in SUMMARY_METRICS:
-        print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
-
-
 def compare(groups, episodes=20, seed=1000, labels=None, **kw):
     """Groups of policy files, one setting each on different training seeds -> (lines: each group's median [min, max]
     of the files' episode means, then each later group's paired difference from the first (files paired in order);
@@ -80,18 +66,15 @@ def compare(groups, episodes=20, seed=1000, labels=None, **kw):
     if len(labels) != len(groups):
         raise ValueError(f"--labels names {len(labels)} groups, --compare gives {len(groups)}")
     means = [[evaluate(path, episodes, seed, **kw)["summary"] for path in group] for group in groups]
+    tables = [np.array([[m[k]["mean"] for k, _, _ in COMPARED] for m in group]) for group in means]  # files x metrics
+    rows = [(f"{label} ({len(t)})", t) for label, t in zip(labels, tables)]
+    rows += [(f"{label} - {labels[0]}", t - tables[0]) for label, t in zip(labels[1:], tables[1:])]  # files paired
     width = max(len(label) for label in labels) * 2 + 4  # "B - A" fits
     lines = [f"{'':{width}s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit, _ in COMPARED)]
-
-    def row(label, values):  # values: per metric, one number per file
+    for label, t in rows:
         cells = [f"{np.median(v):+.{d}f}" + (f" [{min(v):+.{d}f}, {max(v):+.{d}f}]" if len(v) > 1 else "")
-                 for v, (_, _, d) in zip(values, COMPARED)]
+                 for v, (_, _, d) in zip(t.T, COMPARED)]
         lines.append(f"{label:{width}s}" + "".join(f"{c:>26s}" for c in cells))
-    for label, group in zip(labels, means):
-        row(f"{label} ({len(group)})", [[m[k]["mean"] for m in group] for k, _, _ in COMPARED])
-    for label, group in zip(labels[1:], means[1:]):
-        row(f"{label} - {labels[0]}", [[b[k]["mean"] - a[k]["mean"] for a, b in zip(means[0], group)]
-                                       for k, _, _ in COMPARED])
     return lines, means, labels
 
 
@@ -172,10 +155,16 @@ def run(args):
     kw = dict(obs_noise=not args.no_noise, randomize=args.randomize, springs=springs)
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be positive, got {args.episodes}")
+    if not args.compare and not args.policy:
+        raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
+    if not args.compare and (args.labels or args.plot):
+        raise ValueError("--labels and --plot come with --compare")
+    if not args.compare and args.strip and not args.gif:
+        raise ValueError("--strip comes with --gif (the strip is made from the GIF's frames)")
+    for path in filter(None, (args.json, args.plot) if args.compare else (args.json, args.gif, args.strip)):
+        common.check_output(path)  # before the episodes run
     if args.compare:
         groups = [[p for p in g.split(",") if p] for g in args.compare]
-        for path in filter(None, (args.json, args.plot)):
-            common.check_output(path)
         lines, means, labels = compare(groups, args.episodes, args.seed, args.labels and args.labels.split(","), **kw)
         print(f"{args.episodes} episodes per file from seed {args.seed}; median [min, max] over files")
         print("\n".join(lines))
@@ -186,21 +175,22 @@ def run(args):
         if args.plot:
             plot_compare(args.plot, labels, means)
         return
-    if not args.policy:
-        raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
-    if args.labels or args.plot:
-        raise ValueError("--labels and --plot come with --compare")
-    if args.strip and not args.gif:
-        raise ValueError("--strip comes with --gif (the strip is made from the GIF's frames)")
-    for path in filter(None, (args.json, args.gif, args.strip)):
-        common.check_output(path)  # before the episodes run
     if args.gui:
         return watch(args.policy, seed=args.seed, springs=springs)
     if args.gif:
         n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=springs)
         return print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
     report = evaluate(args.policy, args.episodes, args.seed, **kw)
-    print_table(report)
+    s, standing = report["summary"], go1_env.STANDING_Z[report["robot"]]
+    print(f"{report['task']} / {report['robot']} / stage {report['stage']}: {len(report['episodes'])} episodes\n"
+          f"max_height: the highest trunk height [m] (standing: {standing:.2f} m); distance: the first flight's travel "
+          "from take-off to touchdown [m] (pronk: the episode's); landing_force [N]; rotation: the pitch turned [rad]; "
+          "jumps: flights of 50 ms or more that rise 2 cm (a bounce after the landing counts); success: no fall, "
+          "upright at the end, and a counted jump (jump in place, jump forward) or a whole flip (back-flip); "
+          "return: the reward of the file's stage; std: the spread over the episodes")
+    print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
+    for key in SUMMARY_METRICS:
+        print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
     if args.json:
         common.write_file(args.json, lambda f: f.write(json.dumps(report).encode()), kept="")
         print(f"wrote {args.json}")

@@ -27,9 +27,12 @@ PAPER = {("jump_in_place", "springs"): (1.206, 0.069), ("jump_in_place", "rigid"
          ("jump_forward", "springs"): (1.100, 1.301), ("jump_forward", "rigid"): (0.995, 1.057)}
 ORDER = ["jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid", "pronk_springs",
          "backflip_springs", "backflip_rigid", "jump_in_place_springs_rand", "jump_forward_springs_rand"]
+JUMPS = (("jump_in_place", "max_height"), ("jump_forward", "distance"))  # each jump and the figure it is judged by
 TARGET_SEEDS = (1, 2, 3)  # the targets hold over these training seeds
 SEED_FILES = {"": "eval_{}.json", "rand_": "eval_{}_rand.json", "progress_": "{}_progress.csv",
               "config_": "{}_config.json"}
+STAGES = ("stage1", "stage2")
+TABLE_I = {"max_height": "{:.3f}", "distance": "{:.3f}", "landing_force": "{:.0f}", "success": "{:.0%}"}  # its columns
 
 
 def load(path):
@@ -41,25 +44,17 @@ def load(path):
 
 
 def collect(results_dir):
-    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1" (on randomised robots), "progress_stage1",
-    "config_stage1", ...}}}, from each seed folder's SEED_FILES"""
+    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1", "progress_stage1", ...}}}: SEED_FILES'."""
     out = {}
     for d in sorted(glob.glob(os.path.join(results_dir, "*", "seed*"))):
         m = re.fullmatch(r"seed(\d+)", os.path.basename(d))
         if m and os.path.isdir(d):
             entry = {prefix + stage: load(os.path.join(d, name.format(stage)))
-                     for stage in ("stage1", "stage2") for prefix, name in SEED_FILES.items()}
+                     for stage in STAGES for prefix, name in SEED_FILES.items()}
             if any(entry.values()):
                 out.setdefault(os.path.basename(os.path.dirname(d)), {})[int(m.group(1))] = entry
     return {name: dict(sorted(seeds.items())) for name, seeds in sorted(
         out.items(), key=lambda kv: ORDER.index(kv[0]) if kv[0] in ORDER else 99)}
-
-
-def better_stage(seed_dir):
-    """The policy file of the stage that succeeds more often (stage 2 on a tie), or ''."""
-    evaluations = {name: load(os.path.join(seed_dir, f"eval_{name}.json")) for name in ("stage2", "stage1")}
-    rates = {name: ev["summary"]["success"]["mean"] for name, ev in evaluations.items() if ev}
-    return os.path.join(seed_dir, f"{max(rates, key=rates.get)}.npz") if rates else ""  # max keeps the first of equals
 
 
 def pronk_stats(episodes):
@@ -69,7 +64,7 @@ def pronk_stats(episodes):
     return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex_spread", spread))}
 
 
-def per_seed(data, name, stage, key):
+def per_seed(data, name, key, stage="stage2"):
     """-> {seed: mean of `key` over the seed's evaluation episodes of `stage` ("stage2", "rand_stage2", ...)}."""
     out = {}
     for seed, entry in (data.get(name) or {}).items():
@@ -86,7 +81,7 @@ def acceptance(data):
     metres, rate = (lambda v: f"{v:.3f} m"), (lambda v: f"{v:.0%}")
     median, worst, largest = (lambda v: float(np.median(v))), min, max
 
-    def check(what, target, values, ok, shown, combine):
+    def check(what, target, values, ok, shown=metres, combine=worst):
         """values {seed: v}: the row checks combine(values) with ok; unchecked unless seeds 1-3 are there."""
         have = [values[s] for s in TARGET_SEEDS if values.get(s) is not None]
         value = combine(have) if have else None
@@ -101,47 +96,44 @@ def acceptance(data):
         word, stage2 = key.replace("_", " "), {}
         for robot, floor in zip(("springs", "rigid"), floors):
             name = f"{task}_{robot}"
-            two, one = per_seed(data, name, "stage2", key), per_seed(data, name, "stage1", key)
+            two, one = per_seed(data, name, key), per_seed(data, name, key, "stage1")
             stage2[robot], what = two, f"{name}, stage 2 {word}"
-            check(f"{what}: median over seeds", f">= {floor:.2f} m", two, lambda v: v >= floor, metres, median)
-            check(f"{what}: worst seed", f">= {0.9 * floor:.3f} m", two, lambda v: v >= 0.9 * floor, metres, worst)
-            check(f"{name}, stage 2 success: worst seed", ">= 90 %", per_seed(data, name, "stage2", "success"),
-                  lambda v: v >= 0.9, rate, worst)
+            check(f"{what}: median over seeds", f">= {floor:.2f} m", two, lambda v: v >= floor, combine=median)
+            check(f"{what}: worst seed", f">= {0.9 * floor:.3f} m", two, lambda v: v >= 0.9 * floor)
+            check(f"{name}, stage 2 success: worst seed", ">= 90 %", per_seed(data, name, "success"),
+                  lambda v: v >= 0.9, rate)
             check(f"{name}: stage 2 beats stage 1 on every seed ({word})", "> 0",
                   {s: v - one[s] for s, v in two.items() if s in one}, lambda v: v > 0,
-                  lambda v: f"{v:+.3f} m (the smallest gain)", worst)
+                  lambda v: f"{v:+.3f} m (the smallest gain)")
             if task == "jump_in_place":
-                drift = {s: abs(v) for s, v in per_seed(data, name, "stage2", "distance").items()}
-                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2, metres,
-                      largest)
+                drift = {s: abs(v) for s, v in per_seed(data, name, "distance").items()}
+                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2,
+                      combine=largest)
         both = {s: (v, stage2["rigid"][s]) for s, v in stage2["springs"].items() if s in stage2["rigid"]}
         check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{least:.0%}", both,
               lambda v: v is not None and v >= least, lambda v: f"{v:+.1%}", gain)
-    for key, what, target, ok, shown, combine in (
-            ("jumps", "jumps in 6 s", ">= 5", lambda v: v >= 5, lambda v: f"{v:.1f}", worst),
-            ("travel", "travel per jump", ">= 0.25 m", lambda v: v >= 0.25, metres, worst),
-            ("apex_spread", "apex spread, jumps 3+", "<= 0.03 m", lambda v: v <= 0.03, metres, largest),
-            ("success", "success", ">= 90 %", lambda v: v >= 0.9, rate, worst)):
-        check(f"pronk_springs, stage 2 {what}: worst seed", target, per_seed(data, "pronk_springs", "stage2", key),
-              ok, shown, combine)
-    flips = per_seed(data, "backflip_springs", "stage2", "success")
-    check("backflip_springs, stage 2 flips landed: median seed", ">= 80 %", flips, lambda v: v >= 0.8, rate, median)
-    check("backflip_springs, stage 2 flips landed: worst seed", ">= 60 %", flips, lambda v: v >= 0.6, rate, worst)
+    for name, key, what, target, ok, shown, combine in (  # stage 2 of the pronk and the back-flip
+            ("pronk", "jumps", "jumps in 6 s: worst", ">= 5", lambda v: v >= 5, lambda v: f"{v:.1f}", worst),
+            ("pronk", "travel", "travel per jump: worst", ">= 0.25 m", lambda v: v >= 0.25, metres, worst),
+            ("pronk", "apex_spread", "apex spread, jumps 3+: worst", "<= 0.03 m", lambda v: v <= 0.03, metres, largest),
+            ("pronk", "success", "success: worst", ">= 90 %", lambda v: v >= 0.9, rate, worst),
+            ("backflip", "success", "flips landed: median", ">= 80 %", lambda v: v >= 0.8, rate, median),
+            ("backflip", "success", "flips landed: worst", ">= 60 %", lambda v: v >= 0.6, rate, worst)):
+        check(f"{name}_springs, stage 2 {what} seed", target, per_seed(data, f"{name}_springs", key), ok, shown,
+              combine)
     for task, floor in (("jump_in_place", 0.9), ("jump_forward", 0.8)):  # randomised robots, seed 1 only
-        r = per_seed(data, f"{task}_springs_rand", "rand_stage2", "success").get(1)
-        nominal = per_seed(data, f"{task}_springs", "rand_stage2", "success").get(1)
+        r = per_seed(data, f"{task}_springs_rand", "success", "rand_stage2").get(1)
+        nominal = per_seed(data, f"{task}_springs", "success", "rand_stage2").get(1)
         shown = "-" if r is None else f"{r:.0%}" + ("" if nominal is None else f" (ARS+DRL {nominal:.0%})")
         rows.append((f"{task}, seed 1, randomised robots: ARS+DRL-r success", f">= {floor:.0%}, above ARS+DRL",
                      shown, None if None in (r, nominal) else r >= floor and r > nominal))
     return rows
 
 
-def acceptance_md(data):
-    lines = ["", f"Targets, over training seeds {', '.join(map(str, TARGET_SEEDS))} (each seed's figure is the mean "
-             "over its evaluation episodes):", "", "| | target | measured | |", "|---|---|---|---|"]
-    for what, target, shown, met in acceptance(data):
-        lines.append(f"| {what} | {target} | {shown} | {'-' if met is None else 'met' if met else '**not met**'} |")
-    return lines
+def table(caption, header, rows):
+    """A caption and a markdown table: header, the column names joined by " | "; rows, lists of cells."""
+    return ["", caption, "", f"| {header} |", "|---" * (header.count("|") + 1) + "|",
+            *(f"| {' | '.join(map(str, row))} |" for row in rows)]
 
 
 def evaluated(reports):
@@ -158,63 +150,60 @@ def results_md(data):
         v = sorted(values)
         return shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
 
-    nominal = evaluated([e[k] for seeds in data.values() for e in seeds.values() for k in ("stage1", "stage2")])
-    lines = ["# Results", "", f"Measured by `evaluate.py` on the policy files in this folder, with observation "
-             f"noise: {nominal}, seeds that training never uses. Over training seeds: the median and [min, max] of "
-             "the seeds' episode means. Paper: Table I, ARS+DRL.", "",
-             "| motion | stage | seeds | max height [m] | distance [m] | landing force [N] | success | "
-             "paper height | paper distance |", "|---|---|---|---|---|---|---|---|---|"]
-    each, budget = [], []  # the rows of the tables of each seed and of the training budgets
+    motions, each, budget, gains, rand, rand_reps = [], [], [], [], [], []  # the tables' rows
     for name, seeds in data.items():
-        for stage in ("stage1", "stage2"):
+        for stage in STAGES:
             reps = [e[stage] for e in seeds.values() if e[stage]]
             if reps:
-                formats = {"max_height": "{:.3f}", "distance": "{:.3f}", "landing_force": "{:.0f}", "success": "{:.0%}"}
-                cols = [spread([r["summary"][k]["mean"] for r in reps], f.format) for k, f in formats.items()]
+                cols = [spread([r["summary"][k]["mean"] for r in reps], f.format) for k, f in TABLE_I.items()]
                 paper = PAPER.get((reps[0]["task"], reps[0]["robot"]))
                 cols += [f"{v:.3f}" for v in paper] if paper else ["-", "-"]
-                lines.append(f"| {name} | {stage[-1]} | {len(reps)} | {' | '.join(cols)} |")
+                motions.append([name, stage[-1], len(reps), *cols])
         for seed, entry in seeds.items():
-            for stage in [stage for stage in ("stage1", "stage2") if entry[stage]]:  # the stages evaluated
+            for stage in [stage for stage in STAGES if entry[stage]]:  # the stages evaluated
                 s, p = entry[stage]["summary"], pronk_stats(entry[stage]["episodes"])
                 cols = [f"{s[k]['mean']:.{d}f} ± {s[k]['std']:.{d}f}" for k, d in
                         (("max_height", 3), ("distance", 3), ("landing_force", 0))] + [f"{s['jumps']['mean']:.1f}"]
                 cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith(("pronk", "backflip")) else "-"
                          for k in ("travel", "apex_spread")]
-                each.append(f"| {name} | {seed} | {stage[-1]} | {' | '.join(cols)} | {s['success']['mean']:.0%} |")
-            cols = [f"{int(float(run[-1]['env_steps'])) / 1e6:.2f} M steps, {float(run[-1]['wall_time']) / 60:.1f} min"
-                    if run else "-" for run in (entry["progress_stage1"], entry["progress_stage2"])]  # progress rows
-            budget.append(f"| {name} | {seed} | {' | '.join(cols)} |")
-    lines += ["", "Each seed (mean ± std over its evaluation episodes; for the pronk and the back-flip also the "
-              "travel per jump and the apex spread of jumps 3+):", "",
-              "| motion | seed | stage | max height [m] | distance [m] | landing force [N] | jumps | "
-              "travel per jump [m] | apex spread [m] | success |", "|---|---|---|---|---|---|---|---|---|---|", *each]
-    lines += ["", "Springs over rigid, stage 2, seed by seed:", "", "| task | seed | springs [m] | rigid [m] | gain |",
-              "|---|---|---|---|---|"]
-    for task, key in (("jump_in_place", "max_height"), ("jump_forward", "distance")):
-        s, r = (per_seed(data, f"{task}_{robot}", "stage2", key) for robot in ("springs", "rigid"))
-        for seed in sorted(set(s) & set(r)):
-            gain = f"{s[seed] / r[seed] - 1:+.1%}" if r[seed] > 0 else "-"
-            lines.append(f"| {task} ({key.replace('_', ' ')}) | {seed} | {s[seed]:.3f} | {r[seed]:.3f} | {gain} |")
-    lines += acceptance_md(data)
-    rand, rand_reps = [], []  # the paper's Fig. 7 policies of training seed 1 on randomised robots
-    for task in ("jump_in_place", "jump_forward"):
-        for label, suffix, key in (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),
-                                   ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2")):
-            rep = ((data.get(f"{task}_springs{suffix}") or {}).get(1) or {}).get(key)
+                each.append([name, seed, stage[-1], *cols, f"{s['success']['mean']:.0%}"])
+            budget.append([name, seed, *(f"{int(float(run[-1]['env_steps'])) / 1e6:.2f} M steps, "
+                                         f"{float(run[-1]['wall_time']) / 60:.1f} min" if run else "-"
+                                         for run in (entry["progress_stage1"], entry["progress_stage2"]))])
+    for task, key in JUMPS:
+        s, r = (per_seed(data, f"{task}_{robot}", key) for robot in ("springs", "rigid"))
+        gains += [[f"{task} ({key.replace('_', ' ')})", seed, f"{s[seed]:.3f}", f"{r[seed]:.3f}",
+                   f"{s[seed] / r[seed] - 1:+.1%}" if r[seed] > 0 else "-"] for seed in sorted(set(s) & set(r))]
+        for label, suffix, stage in (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),  # Fig. 7, seed 1
+                                     ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2")):
+            rep = ((data.get(f"{task}_springs{suffix}") or {}).get(1) or {}).get(stage)
             if rep:
-                s = rep["summary"]
+                m = rep["summary"]
                 rand_reps.append(rep)
-                rand.append(f"| {task} | {label} | {s['success']['mean']:.0%} | {s['max_height']['mean']:.3f} | "
-                            f"{s['distance']['mean']:.3f} |")
+                rand.append([task, label, f"{m['success']['mean']:.0%}", f"{m['max_height']['mean']:.3f}",
+                             f"{m['distance']['mean']:.3f}"])
+    nominal = evaluated([e[k] for seeds in data.values() for e in seeds.values() for k in STAGES])
+    lines = ["# Results", *table(
+        f"Measured by `evaluate.py` on the policy files in this folder, with observation noise: {nominal}, seeds "
+        "that training never uses. Over training seeds: the median and [min, max] of the seeds' episode means. "
+        "Paper: Table I, ARS+DRL.", "motion | stage | seeds | max height [m] | distance [m] | landing force [N] | "
+        "success | paper height | paper distance", motions)]
+    lines += table("Each seed (mean ± std over its evaluation episodes; for the pronk and the back-flip also the "
+                   "travel per jump and the apex spread of jumps 3+):", "motion | seed | stage | max height [m] | "
+                   "distance [m] | landing force [N] | jumps | travel per jump [m] | apex spread [m] | success", each)
+    lines += table("Springs over rigid, stage 2, seed by seed:", "task | seed | springs [m] | rigid [m] | gain", gains)
+    lines += table(f"Targets, over training seeds {', '.join(map(str, TARGET_SEEDS))} (each seed's figure is the "
+                   "mean over its evaluation episodes):", "| target | measured |",
+                   ([what, target, shown, "-" if met is None else "met" if met else "**not met**"]
+                    for what, target, shown, met in acceptance(data)))
     if rand:
-        lines += ["", "Randomised robots (paper Table II ranges, a new robot every episode, "
-                  f"{evaluated(rand_reps)}; Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal "
-                  "robot, ARS-r and ARS+DRL-r on randomised ones.", "",
-                  "| motion | policy | success | max height [m] | distance [m] |", "|---|---|---|---|---|", *rand]
-    lines += ["", "Training budget (environment steps and wall time of each run on a 2-core machine, one worker "
-              "per run, two runs at a time; stage 2's steps leave out its behaviour cloning):", "",
-              "| motion | seed | stage 1 | stage 2 |", "|---|---|---|---|", *budget]
+        lines += table(f"Randomised robots (paper Table II ranges, a new robot every episode, {evaluated(rand_reps)}; "
+                       "Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal robot, ARS-r and "
+                       "ARS+DRL-r on randomised ones.", "motion | policy | success | max height [m] | distance [m]",
+                       rand)
+    lines += table("Training budget (environment steps and wall time of each run on a 2-core machine, one worker "
+                   "per run, two runs at a time; stage 2's steps leave out its behaviour cloning):",
+                   "motion | seed | stage 1 | stage 2", budget)
     return "\n".join(lines) + "\n"
 
 
@@ -228,40 +217,33 @@ def plot_figures(data, fig_dir):
         plt.close(fig)
     for name, seeds in data.items():  # learning curves: each stage's return over environment steps, a line per seed
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-        for seed, entry in seeds.items():
-            for ax, rows in zip(axes, (entry["progress_stage1"], entry["progress_stage2"])):
-                rows = [r for r in rows if r.get("mean_return")]
+        for ax, stage, title, ylabel in zip(axes, STAGES, (f"{name}: stage 1 (ARS, mean of perturbations)",
+                                                           "stage 2 (PPO)"), ("sparse return", "episode return")):
+            for seed, entry in seeds.items():
+                rows = [r for r in entry["progress_" + stage] if r.get("mean_return")]
                 ax.plot([float(r["env_steps"]) / 1e6 for r in rows], [float(r["mean_return"]) for r in rows],
                         label=f"seed {seed}")
-        axes[0].set(title=f"{name}: stage 1 (ARS, mean of perturbations)", xlabel="env steps [M]",
-                    ylabel="sparse return")
-        axes[1].set(title="stage 2 (PPO)", xlabel="env steps [M]", ylabel="episode return")
-        for ax in axes:
-            if ax.lines:
-                ax.legend(fontsize=7)
+            ax.set(title=title, xlabel="env steps [M]", ylabel=ylabel)
+            ax.legend(fontsize=7)
         save(fig, f"learning_{name}.png")
     first = {name: seeds[min(seeds)] for name, seeds in data.items() if seeds}  # each motion's first seed
-    for task in ("jump_in_place", "jump_forward"):  # Fig. 5: the trunk's path in the x-z plane
-        fig, ax = plt.subplots(figsize=(6, 3.2))
-        for robot, color in (("springs", "tab:orange"), ("rigid", "tab:blue")):
-            for stage, style in (("stage1", "--"), ("stage2", "-")):
-                rep = first.get(f"{task}_{robot}", {}).get(stage)
-                if rep:
-                    traj = rep["episodes"][0]["trajectory"]
-                    ax.plot([r[1] for r in traj], [r[2] for r in traj], style, color=color,
-                            label=f"{robot}, stage {stage[-1]}")
-        if not ax.lines:  # neither robot has an evaluation of this task
-            plt.close(fig)
-            continue
-        ax.set(title=f"{task}: trunk trajectory (first seed, first episode)", xlabel="x [m]", ylabel="z [m]")
-        ax.legend(fontsize=7)
-        save(fig, f"trajectory_{task}.png")
+    for task, _ in JUMPS:  # Fig. 5: the trunk's path in the x-z plane
+        curves = [(robot, color, stage, style) for robot, color in (("springs", "tab:orange"), ("rigid", "tab:blue"))
+                  for stage, style in zip(STAGES, ("--", "-")) if first.get(f"{task}_{robot}", {}).get(stage)]
+        if curves:  # either robot has an evaluation of this task
+            fig, ax = plt.subplots(figsize=(6, 3.2))
+            for robot, color, stage, style in curves:
+                traj = np.array(first[f"{task}_{robot}"][stage]["episodes"][0]["trajectory"])
+                ax.plot(traj[:, 1], traj[:, 2], style, color=color, label=f"{robot}, stage {stage[-1]}")
+            ax.set(title=f"{task}: trunk trajectory (first seed, first episode)", xlabel="x [m]", ylabel="z [m]")
+            ax.legend(fontsize=7)
+            save(fig, f"trajectory_{task}.png")
     pronk = first.get("pronk_springs", {})
     rep = pronk.get("stage2") or pronk.get("stage1")
     if rep:  # Fig. 6: trunk height and pitch against their rates, one colour per second, converging
         traj = np.array(rep["episodes"][0]["trajectory"])
         fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
-        for ax, y, label in ((axes[0], traj[:, 2], "height z [m]"), (axes[1], traj[:, 3], "pitch [rad]")):
+        for ax, y, label in zip(axes, (traj[:, 2], traj[:, 3]), ("height z [m]", "pitch [rad]")):
             sc = ax.scatter(y, np.gradient(y, traj[:, 0]), c=traj[:, 0], s=3, cmap="viridis")
             ax.set(xlabel=label, ylabel="rate", title=f"pronk, stage {rep['stage']}, first seed: {label.split()[0]}")
         fig.colorbar(sc, ax=axes, label="t [s]")
@@ -277,8 +259,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     if not os.path.isdir(args.results_dir):
         parser.exit(2, f"report.py: error: {args.results_dir} is not a folder\n")
-    if args.better_stage:
-        return print(better_stage(args.results_dir))
+    if args.better_stage:  # stage 2 on a tie (max keeps the first of equals), '' where neither is evaluated
+        rates = {name: ev["summary"]["success"]["mean"] for name in ("stage2", "stage1")
+                 if (ev := load(os.path.join(args.results_dir, f"eval_{name}.json")))}
+        return print(os.path.join(args.results_dir, f"{max(rates, key=rates.get)}.npz") if rates else "")
     data = collect(args.results_dir)
     if not data:
         parser.exit(2, f"report.py: error: {args.results_dir} has no results (*/seed*/eval_stage*.json)\n")

@@ -1021,8 +1021,8 @@ def test_results_targets_are_checked_over_seeds(tmp_path):
     r = rows()
     assert r["jump_forward_rigid, stage 2 distance: median over seeds"] == ("1.050 m (2 of 3 seeds)", None)
     assert r["jump_in_place_springs, stage 2 max height: median over seeds"] == ("-", None)
-    assert "| jump_in_place_rigid, stage 2 max height: median over seeds | >= 1.00 m | - | - |" in "\n".join(
-        report.acceptance_md(data))
+    assert "| jump_in_place_rigid, stage 2 max height: median over seeds | >= 1.00 m | - | - |" in report.results_md(
+        data)
     # the pronk, the back-flip and the jump-in-place drift, over three hand-set seeds
     for name in ("pronk_springs", "backflip_springs", "jump_in_place_springs"):
         rep = json.load(open(os.path.join(src, name, "eval_stage2.json")))
