@@ -54,23 +54,7 @@ RECIPES = {
 }
 DEFAULTS = common.RUN | dict(eval_episodes=2)  # episodes of the policy itself per iteration (logged only)
 FLAGS = tuple(common.RUN)  # the run's settings are flags; the recipe's and eval_episodes are set with --set
-
-
-def config(**given):
-    """A run's settings: DEFAULTS, the task's recipe, then `given` (e.g. config(task="pronk", seed=2))."""
-    return common.settings(DEFAULTS, RECIPES, **given)
-
-
-def check(cfg):
-    """One sentence for the first bad setting."""
-    common.check_settings(cfg, ("n_directions", "n_top", "max_env_steps", "step_size", "delta_std", "restarts",
-                                "select_every", "select_episodes"), ("workers", "eval_episodes"))
-    if not 0.0 < cfg.restart_frac * cfg.restarts <= 1.0:
-        raise ValueError(f"the restarts must fit the budget: restarts x restart_frac = {cfg.restarts} x "
-                         f"{cfg.restart_frac} = {cfg.restarts * cfg.restart_frac:g}, at most 1")
-    if cfg.n_top > cfg.n_directions:
-        raise ValueError(f"n_top ({cfg.n_top}) cannot exceed n_directions ({cfg.n_directions})")
-    go1_env.robot_springs(cfg.robot, vars(cfg))
+config = functools.partial(common.settings, DEFAULTS, RECIPES)  # a run's settings, e.g. config(task="pronk", seed=2)
 
 
 def shapes(hidden):
@@ -208,13 +192,16 @@ PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return
 
 
 def train(cfg):
-    check(cfg)
+    common.check_settings(
+        cfg, ("n_directions", "n_top", "max_env_steps", "step_size", "delta_std", "restarts", "select_every",
+              "select_episodes"), ("workers", "eval_episodes"), rules=(
+            (not 0.0 < cfg.restart_frac * cfg.restarts <= 1.0, "the restarts must fit the budget: restarts x "
+             f"restart_frac = {cfg.restarts} x {cfg.restart_frac} = {cfg.restarts * cfg.restart_frac:g}, at most 1"),
+            (cfg.n_top > cfg.n_directions, f"n_top ({cfg.n_top}) cannot exceed n_directions ({cfg.n_directions})")))
     springs = go1_env.robot_springs(cfg.robot, vars(cfg))
     cfg = go1_env.with_springs(cfg, springs)
-    run_dir = common.run_folder(cfg, 1)
-    config = common.run_config(cfg, run_dir=run_dir, stage=1, spring_params=go1_env.robot_config(springs),
-                               rewards=rewards.STAGE1[cfg.task])
-    resuming = common.prepare_run_dir(run_dir, config, "checkpoint.npz", cfg.resume, cfg.overwrite)
+    run_dir, config, resuming = common.start_run(cfg, 1, "checkpoint.npz", spring_params=go1_env.robot_config(springs),
+                                                 rewards=rewards.STAGE1[cfg.task])
     path = functools.partial(os.path.join, run_dir)
     # the recipe's restarts: short searches from their own seeds, then the best-scored one continued
     searches = [Search(cfg, c) for c in range(cfg.restarts)]
@@ -239,7 +226,7 @@ def train(cfg):
           f"{cfg.select_episodes} fixed episodes, the best kept", flush=True)
     work = functools.partial(rollout, switches=go1_env.stage1_switches(vars(cfg)))
     make = functools.partial(make_env, cfg, reward_c=config["rewards"])
-    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, make, work)
+    pool = common.WorkerPool(cfg.workers, make, work)
     t_start = time.time() - wall_offset
     try:
         while env_steps < cfg.max_env_steps:
@@ -291,9 +278,7 @@ def train(cfg):
 
 
 def main(argv=None):
-    tasks = {"task": " | ".join(RECIPES)}
-    common.main("ars.py", lambda: train(common.parse_args(argv, "Stage 1: ARS for the Go1 jumps (see the docstring).",
-                                                          DEFAULTS, RECIPES, FLAGS, tasks)))
+    common.main("ars.py", train, argv, "Stage 1: ARS for the Go1 jumps (see the docstring).", DEFAULTS, RECIPES, FLAGS)
 
 
 if __name__ == "__main__":

@@ -5,6 +5,7 @@ import contextlib
 import csv
 import errno
 import io
+import itertools
 import json
 import multiprocessing as mp
 import os
@@ -29,13 +30,11 @@ HELP = dict(run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>_seed
 
 
 def settings(defaults, recipes, **given):
-    """A run's settings: `defaults`, then the task's entry of `recipes`, then `given`."""
     task = given.get("task", defaults["task"])
     if task not in recipes:
         raise ValueError(f"unknown task {task!r}; choose one of {', '.join(recipes)}")
     s = defaults | recipes[task]
-    unknown = sorted(set(given) - set(s))
-    if unknown:
+    if unknown := sorted(set(given) - set(s)):
         raise ValueError(f"unknown setting {unknown[0]!r}; the settings are {', '.join(s)}")
     return SimpleNamespace(**(s | given))
 
@@ -50,16 +49,13 @@ class OneLineParser(argparse.ArgumentParser):
 def set_value(key, text, kind):
     """--set's KEY=VALUE text as the setting's type, or a one-line error."""
     if kind is bool:
-        if text.lower() not in ("true", "false", "1", "0"):
-            raise ValueError(f"--set {key} takes true or false, not {text!r}")
-        return text.lower() in ("true", "1")
-    try:
-        value = kind(float(text) if kind is int else text)
-    except (ValueError, OverflowError):  # not a number, or int("inf")
-        value = None
-    if value is None or (kind is int and value != float(text)):
-        raise ValueError(f"--set {key} takes {'a whole number' if kind is int else 'a number'}, not {text!r}")
-    return value
+        if text.lower() in ("true", "false", "1", "0"):
+            return text.lower() in ("true", "1")
+        raise ValueError(f"--set {key} takes true or false, not {text!r}")
+    with contextlib.suppress(ValueError, OverflowError):  # not a number, or int("inf")
+        if kind is float or float(text) == int(float(text)):
+            return kind(float(text))
+    raise ValueError(f"--set {key} takes {'a whole number' if kind is int else 'a number'}, not {text!r}")
 
 
 def parse_args(argv, description, defaults, recipes, flags, help_=None):
@@ -71,7 +67,7 @@ def parse_args(argv, description, defaults, recipes, flags, help_=None):
         for k, v in values.items())
     parser = OneLineParser(description=description, epilog=epilog)
     for name in flags:
-        value, text = defaults[name], (HELP | (help_ or {})).get(name, "")
+        value, text = defaults[name], (HELP | dict(task=" | ".join(recipes)) | (help_ or {})).get(name, "")
         text += f" (default: {value})" if value not in (None, "") else ""
         kind = dict(action=argparse.BooleanOptionalAction) if isinstance(value, bool) else dict(
             type=float if value is None else type(value))
@@ -91,26 +87,22 @@ def parse_args(argv, description, defaults, recipes, flags, help_=None):
     return settings(defaults, recipes, **args)
 
 
-def check_settings(cfg, positive, not_negative):
-    """One sentence for the first setting out of its range."""
+def check_settings(cfg, positive, not_negative, rules=()):
+    """One sentence for the first setting out of its range, or for the first of the (bad, message) rules that holds."""
     for name in positive + not_negative:
         value = getattr(cfg, name)
         if not (value > 0 or (name in not_negative and value == 0)):
             raise ValueError(f"{name} must be {'positive' if name in positive else 'zero or positive'}, got {value}")
-    if cfg.resume and cfg.overwrite:
-        raise ValueError("choose either --resume or --overwrite, not both")
+    for bad, message in ((cfg.resume and cfg.overwrite, "choose either --resume or --overwrite, not both"), *rules):
+        if bad:
+            raise ValueError(message)
 
 
-def run_config(cfg, **extra):
-    """What a run records of its settings: all of them, without how it was started."""
-    return {k: v for k, v in vars(cfg).items() if k not in HOW_STARTED} | extra
-
-
-def main(script, run):
-    """run() with SIGTERM as Ctrl-C (its `finally` blocks close the worker pool) and one line per error."""
+def main(script, train, argv, description, defaults, recipes, flags, help_=None):
+    """train(the command line's settings), SIGTERM as Ctrl-C (train's `finally` closes the pool), one line per error."""
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # raises KeyboardInterrupt
     try:
-        run()
+        train(parse_args(argv, description, defaults, recipes, flags, help_))
     except (ValueError, RuntimeError) as e:
         print(f"{script}: error: {str(e).splitlines()[0]}", file=sys.stderr)
         sys.exit(2)
@@ -120,8 +112,7 @@ def main(script, run):
 
 
 # --- training seeds: a hash of (run seed, role, index, ...), 64 bits with the top bit set ----------
-# evaluate.py seeds its episodes with small integers (1000-1019, 5000-5049), so no training or
-# selection episode can ever replay an evaluation episode's noise or robot.
+# evaluate.py's episodes have small seeds (1000-1019, 5000-5049): no training or selection episode replays one.
 ROLES = ("ars_train", "ars_eval", "ars_select", "ppo_rollout", "ppo_select", "ppo_learner", "ars_init")
 
 
@@ -184,39 +175,35 @@ def trim_progress(path, names, key, last):
 def check_output(path):
     """An output's path, before any work: its folder exists and is writable, and it is no folder."""
     folder = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(folder):
-        state = "is not a folder" if os.path.exists(folder) else "does not exist"
-        raise ValueError(f"cannot write {path}: {folder} {state}")
-    if os.path.isdir(path) or not os.access(folder, os.W_OK):
-        state = "it is a folder" if os.path.isdir(path) else "the folder is read-only"
-        raise ValueError(f"cannot write {path}: {state}")
+    for bad, why in ((os.path.exists(folder) and not os.path.isdir(folder), f"{folder} is not a folder"),
+                     (not os.path.exists(folder), f"{folder} does not exist"), (os.path.isdir(path), "it is a folder"),
+                     (not os.access(folder, os.W_OK), "the folder is read-only")):
+        if bad:
+            raise ValueError(f"cannot write {path}: {why}")
 
 
-def run_folder(cfg, stage):
-    """--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>; out is made if missing (its parent exists)."""
+def start_run(cfg, stage, checkpoint, **extra):
+    """The run folder (--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>; out is made if its parent exists)
+    ready for cfg's run -> (folder, the config it records: cfg but HOW_STARTED, then extra; True if there is a
+    checkpoint to resume). --resume continues the run (from the start without a checkpoint) under the same settings;
+    else an existing run is refused unless --overwrite, which replaces this script's files and nothing else."""
+    run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
+    config = {k: v for k, v in vars(cfg).items() if k not in HOW_STARTED} | dict(run_dir=run_dir, stage=stage) | extra
     if not cfg.run_dir and not os.path.isdir(cfg.out):
         check_output(cfg.out)
         os.makedirs(cfg.out)
-    return cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
-
-
-def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
-    """Make run_dir ready for a run of `config` (a dict). -> True if there is a checkpoint to resume.
-    --resume continues run_dir's run (from the start without a checkpoint) under the same settings; else an
-    existing run is refused unless --overwrite, which replaces this script's files and nothing else."""
     if os.path.exists(run_dir) and not os.path.isdir(run_dir):
         raise ValueError(f"run folder {run_dir} is a file")
     if not os.path.isdir(run_dir):
         check_output(run_dir)
     saved_path = os.path.join(run_dir, "config.json")
-    started = resume and os.path.isfile(saved_path)
-    if started:
+    if started := cfg.resume and os.path.isfile(saved_path):
         with open(saved_path) as f:
             saved = json.load(f)
         for key, value in config.items():
             if key != "run_dir" and saved.get(key) != value:
                 raise ValueError(f"--resume: the run in {run_dir} has {key}={saved.get(key)!r}, not {value!r}")
-    elif not resume and os.path.isdir(run_dir) and os.listdir(run_dir) and not overwrite:
+    elif not cfg.resume and os.path.isdir(run_dir) and os.listdir(run_dir) and not cfg.overwrite:
         raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
     try:
         os.makedirs(run_dir, exist_ok=True)
@@ -225,60 +212,58 @@ def prepare_run_dir(run_dir, config, checkpoint, resume, overwrite):
                 with contextlib.suppress(FileNotFoundError):
                     os.remove(os.path.join(run_dir, name))
             write_json(saved_path, config, kept="")
-        has_checkpoint = resume and os.path.isfile(os.path.join(run_dir, checkpoint))
-        if resume and not has_checkpoint:
-            print(f"{run_dir} has no checkpoint yet: starting from the beginning", flush=True)
     except OSError as e:
         raise write_error(e, run_dir, kept="") from None
-    return has_checkpoint
+    has_checkpoint = cfg.resume and os.path.isfile(os.path.join(run_dir, checkpoint))
+    if cfg.resume and not has_checkpoint:
+        print(f"{run_dir} has no checkpoint yet: starting from the beginning", flush=True)
+    return run_dir, config, has_checkpoint
 
 
 # --- the worker pool ------------------------------------------------------------------------------
-_world = None  # in a worker process: (its world, the work function)
+_world = {}  # in a worker process: its world ("env") and the work function
 
 
 def _start(make_env, work, counter):
-    global _world
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the main process, which closes the pool
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     with counter.get_lock():
         index, counter.value = counter.value, counter.value + 1
-    _world = (make_env(index), work)
+    _world.update(env=make_env(index), work=work)
 
 
 def _job(job):
-    return _world[1](_world[0], job)
+    return _world["work"](_world["env"], job)
 
 
 class WorkerPool:
-    """n processes, each with its own world make_env(index); a job is answered with work(env, job).
-    run() keeps n jobs in flight and returns the results in job order, so a run gives the same
-    results for any number of workers. A worker that raises or dies stops the run with its error."""
+    """n processes (0: one per core), each with its own world make_env(index); a job is answered with
+    work(env, job). run() keeps n jobs in flight and returns the results in job order, so a run gives the
+    same results for any number of workers. A worker that raises or dies stops the run with its error."""
 
     def __init__(self, n, make_env, work):
         ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
-        self.n, self.pool = n, ProcessPoolExecutor(n, ctx, _start, (make_env, work, ctx.Value("i", 0)))
+        self.n = n or os.cpu_count() or 1
+        self.pool = ProcessPoolExecutor(self.n, ctx, _start, (make_env, work, ctx.Value("i", 0)))
 
     def run(self, jobs, enough=None):
-        """jobs: an iterable (endless if enough is given). enough(results) -> True stops handing out
-        jobs; the shortest prefix of results for which it holds is returned."""
+        """jobs: an iterable (endless if enough is given). enough(results) -> True stops handing out jobs;
+        the shortest prefix of results for which it holds is returned (the jobs handed out past it dropped)."""
         jobs, results, flying = iter(jobs), [], []
         try:
-            while True:
-                while len(flying) < self.n and (job := next(jobs, None)) is not None:
-                    flying.append(self.pool.submit(_job, job))
+            while not (enough and results and enough(results)):
+                flying += [self.pool.submit(_job, job) for job in itertools.islice(jobs, self.n - len(flying))]
                 if not flying:
-                    return results
+                    break
                 error = flying[0].exception()  # waits for the oldest job
                 if error is not None and not isinstance(error, BrokenProcessPool):  # raised in the worker
                     raise RuntimeError(f"a worker failed: {type(error).__name__}: {error}")
                 results.append(flying.pop(0).result())
-                if enough is not None and enough(results):
-                    for f in flying:  # handed out past what was enough: dropped
-                        f.cancel()
-                    return results
         except BrokenProcessPool:
             raise RuntimeError("a worker died; the run stops") from None
+        for f in flying:
+            f.cancel()
+        return results
 
     def close(self):
         self.pool.shutdown(cancel_futures=True)

@@ -69,40 +69,23 @@ RECIPES = {
                                          select_episodes=32, patience=10, critic_privileged=True,
                                          h_until_landing=False),
 }
+# Not in the paper: critic_privileged also gives the value network the forward travel x - x0 [m], the forward
+# velocity [m/s] and the elapsed fraction of the episode, because V depends on them when r_d pays the travel.
+PRIVILEGED = 3
 
 
 # Not in the recipes: PPO's own settings (Sec. IV-A: gamma 0.999, clip 0.1, [64, 64] networks, "batch size 4096"
 # read as rollout_steps, cut here in minibatches of 128).
 PPO = dict(minibatch=128, epochs=10, gamma=0.999, gae_lambda=0.95, clip=0.1, vf_coef=0.5, max_grad_norm=0.5)
 DEFAULTS = common.RUN | dict(init="") | PPO
-HELP = dict(task=" | ".join(RECIPES), init="the stage-1 policy file to start from (required)")
-FLAGS = ("task", "robot", "init", "seed", "obs_noise", "randomize", "k_hip", "k_thigh", "k_calf", "spring_damping",
-         "workers", "out", "run_dir", "resume", "overwrite")
-
-
-def config(**given):
-    """A run's settings: DEFAULTS, the task's recipe, then `given` (e.g. config(task="pronk", init=...))."""
-    return common.settings(DEFAULTS, RECIPES, **given)
-
-
-def check(cfg):
-    """One sentence for the first bad setting."""
-    positive = ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip", "finetune_steps")
-    common.check_settings(cfg, positive, ("bc_steps", "bc_epochs", "bc_noise", "select_every", "patience", "workers"))
-    for bad, message in ((not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
-                         (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and "
-                          "select_every (the fine-tuned networks must be scored too)"),
-                         (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"), "h_until_landing"
-                          f" is for the single jumps (jump_in_place, jump_forward), not {cfg.task}")):
-        if bad:
-            raise ValueError(message)
-    go1_env.robot_springs(cfg.robot, vars(cfg))
+HELP = dict(init="the stage-1 policy file to start from (required)")
+FLAGS = ("task", "robot", "init", *list(common.RUN)[2:])  # the run's settings and --init; the rest: --set
+config = functools.partial(common.settings, DEFAULTS, RECIPES)  # a run's settings, e.g. config(task="pronk", init=...)
 
 
 # --- networks (Sec. IV-A: [64, 64] tanh for both) ------------------------------------------------
-def mlp(n_in, n_out, hidden=64):
-    return nn.Sequential(nn.Linear(n_in, hidden), nn.Tanh(), nn.Linear(hidden, hidden), nn.Tanh(),
-                         nn.Linear(hidden, n_out))
+def mlp(n_in, n_out):
+    return nn.Sequential(nn.Linear(n_in, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, n_out))
 
 
 class ActorCritic(nn.Module):
@@ -127,13 +110,15 @@ class ActorCritic(nn.Module):
 
 
 def numpy_weights(net):
-    """Layers of a Sequential MLP as [(W, b), ...] numpy arrays, for the workers."""
+    """Layers of a Sequential MLP as [(W, b), ...] numpy arrays, for the workers and the policy file."""
     return [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in net if isinstance(m, nn.Linear)]
 
 
-# Not in the paper: critic_privileged also gives the value network the forward travel x - x0 [m], the forward
-# velocity [m/s] and the elapsed fraction of the episode, because V depends on them when r_d pays the travel.
-PRIVILEGED = 3
+def save_policy(path, model, norm, task, robot, config):
+    """The actor's layers W0, b0, ..., its log std and the normaliser, in the format of stage 1's files."""
+    arrays = {f"{n}{i}": a for i, layer in enumerate(numpy_weights(model.actor)) for n, a in zip("Wb", layer)}
+    arrays |= {"log_std": model.log_std.detach().numpy().copy(), "obs_mean": norm.mean, "obs_std": norm.std}
+    go1_env.save_policy(path, arrays, 2, task, robot, config)
 
 
 class RunningNorm:
@@ -200,14 +185,15 @@ def stage2_env(c):
 
 EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")
 REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
+PROGRESS_FIELDS = ["update", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
+                   *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
 
 
 class RolloutWorker:
-    """One world and its stage-1 controller (the cloning teacher)."""
+    """One world and its stage-1 controller (the cloning teacher; switches: the stage-1 file's low_pass and
+    selector). Each episode is reset with its own seed: the pool's index seeds nothing."""
 
     def __init__(self, c, stage1_params, index=0, switches=None):
-        """switches: the stage-1 file's low_pass and selector. Each episode is reset with its own seed: index seeds
-        nothing."""
         self.c, self.env = c, stage2_env(c)
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"], **(switches or {}))
 
@@ -261,8 +247,7 @@ def collect(pool, model, norm, phase, n_steps, seed, *index):
     return pool.run(jobs, enough=lambda eps: sum(len(e["rewards"]) for e in eps) >= n_steps)
 
 
-def episode_means(parts):
-    """The mean over a rollout's episodes of each of their figures (return, metrics, reward terms)."""
+def episode_means(parts):  # the mean over a rollout's episodes of each of their figures
     return {k: float(np.mean([p["episode"][k] for p in parts])) for k in parts[0]["episode"]}
 
 
@@ -282,8 +267,8 @@ def behaviour_cloning(cfg, model, norm, pool, score=None):
     t0, raws, targets, best = time.time(), [], [], None
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
     for k in range(cfg.bc_rounds):
-        driver = "teacher" if k == 0 else "student"
-        parts = collect(pool, model, norm, driver, math.ceil(cfg.bc_steps / cfg.bc_rounds), cfg.seed, 0, k)
+        parts = collect(pool, model, norm, "student" if k else "teacher", math.ceil(cfg.bc_steps / cfg.bc_rounds),
+                        cfg.seed, 0, k)
         rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 0, k))
         raws.append(np.concatenate([p["obs_raw"] for p in parts]))
         targets.append(np.concatenate([p["a_ars"] for p in parts]))
@@ -325,7 +310,7 @@ def learn(cfg, model, opt, parts, update):
     if not (torch.isfinite(adv_b).all() and torch.isfinite(obs_b).all() and torch.isfinite(crit_b).all()):
         raise RuntimeError(f"non-finite rollout data {bad}")
     rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 1, update - 1))
-    pg_losses, v_losses = [], []
+    losses = []
     for idx in minibatches(rng, len(obs_b), cfg.minibatch, cfg.epochs):
         pg = ppo_loss(model.dist(obs_b[idx]).log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
         v = ((model.value(crit_b[idx]) - ret_b[idx]) ** 2).mean()
@@ -336,30 +321,32 @@ def learn(cfg, model, opt, parts, update):
         loss.backward()
         nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
         opt.step()
-        pg_losses.append(pg.item())
-        v_losses.append(v.item())
+        losses.append((pg.item(), v.item()))
     with torch.no_grad():
         if not (all(torch.isfinite(p).all() for p in model.parameters())
                 and torch.isfinite(model.actor(obs_b)).all() and torch.isfinite(model.value(crit_b)).all()):
             raise RuntimeError(f"the update made the network non-finite {bad}")
+    pg_losses, v_losses = zip(*losses)
     return float(np.mean(pg_losses)), float(np.mean(v_losses))
 
 
-PROGRESS_FIELDS = ["update", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
-                   *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
-
-
 def train(cfg):
-    check(cfg)
+    common.check_settings(
+        cfg, ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip", "finetune_steps"),
+        ("bc_steps", "bc_epochs", "bc_noise", "select_every", "patience", "workers"), rules=(
+            (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
+            (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and select_every "
+             "(the fine-tuned networks must be scored too)"),
+            (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"), "h_until_landing is for the "
+             f"single jumps (jump_in_place, jump_forward), not {cfg.task}")))
+    go1_env.robot_springs(cfg.robot, vars(cfg))
     stage1_params, stage1_meta = go1_env.load_policy(cfg.init, cfg.task, cfg.robot, stage=1)
     springs, note = go1_env.trained_springs(cfg.init, stage1_meta, vars(cfg))
     if note:
         print(f"note: {note}", flush=True)
     cfg = go1_env.with_springs(cfg, springs)
-    run_dir = common.run_folder(cfg, 2)
-    config = common.run_config(cfg, run_dir=run_dir, stage=2, spring_params=go1_env.robot_config(springs),
-                               rewards=rewards.STAGE2[cfg.task])
-    resuming = common.prepare_run_dir(run_dir, config, "checkpoint.pt", cfg.resume, cfg.overwrite)
+    run_dir, config, resuming = common.start_run(cfg, 2, "checkpoint.pt", spring_params=go1_env.robot_config(springs),
+                                                 rewards=rewards.STAGE2[cfg.task])
     torch.manual_seed(cfg.seed)
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
@@ -395,9 +382,9 @@ def train(cfg):
     def score(m, n):
         select_env[:] = select_env or [stage2_env(config)]
         return select_score(select_env[0], m, n, cfg.seed, cfg.select_episodes)
-    make_worker = functools.partial(RolloutWorker, config, stage1_params,
-                                    switches=go1_env.stage1_switches(stage1_meta["config"]))
-    pool = common.WorkerPool(cfg.workers or os.cpu_count() or 1, make_worker, RolloutWorker.episode)
+    switches = go1_env.stage1_switches(stage1_meta["config"])
+    pool = common.WorkerPool(cfg.workers, functools.partial(RolloutWorker, config, stage1_params, switches=switches),
+                             RolloutWorker.episode)
     try:
         if cfg.bc_steps > 0 and not resuming:
             clone_score = behaviour_cloning(cfg, model, norm, pool, score=score if cfg.bc_select else None)
@@ -423,9 +410,8 @@ def train(cfg):
             t_learn = time.time() - t0 - t_collect
             imit_err = float(np.concatenate([p["imit_err"] for p in parts]).mean())
             means = episode_means(parts)  # the return, the metrics and the reward terms
-            means["mean_return"] = means.pop("return")
-            row = {"update": st["update"], "env_steps": st["env_steps"],
-                   "wall_time": round(time.time() - t_start, 2), "imitation_error": imit_err, "episodes": len(parts),
+            row = {"update": st["update"], "env_steps": st["env_steps"], "wall_time": round(time.time() - t_start, 2),
+                   "mean_return": means.pop("return"), "imitation_error": imit_err, "episodes": len(parts),
                    "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": pg_loss, "v_loss": v_loss,
                    "learn_frac": t_learn / (t_learn + t_collect), **means}
             selected = ""
@@ -456,17 +442,9 @@ def train(cfg):
     return run_dir
 
 
-# --- the policy file ------------------------------------------------------------------------------
-def save_policy(path, model, norm, task, robot, config):
-    """The actor's layers W0, b0, ..., its log std and the normaliser, in the format of stage 1's files."""
-    arrays = {f"{n}{i}": a for i, layer in enumerate(numpy_weights(model.actor)) for n, a in zip("Wb", layer)}
-    arrays |= {"log_std": model.log_std.detach().numpy().copy(), "obs_mean": norm.mean, "obs_std": norm.std}
-    go1_env.save_policy(path, arrays, 2, task, robot, config)
-
-
 def main(argv=None):
-    common.main("ppo.py", lambda: train(common.parse_args(argv, "Stage 2: PPO warm-started from a stage-1 policy "
-                                                          "(see the docstring).", DEFAULTS, RECIPES, FLAGS, HELP)))
+    common.main("ppo.py", train, argv, "Stage 2: PPO warm-started from a stage-1 policy (see the docstring).", DEFAULTS,
+                RECIPES, FLAGS, HELP)
 
 
 if __name__ == "__main__":
