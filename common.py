@@ -30,6 +30,7 @@ HELP = dict(run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>_seed
 
 
 def settings(defaults, recipes, **given):
+    """A run's settings: `defaults`, then the task's entry of `recipes`, then `given`."""
     task = given.get("task", defaults["task"])
     if task not in recipes:
         raise ValueError(f"unknown task {task!r}; choose one of {', '.join(recipes)}")

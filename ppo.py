@@ -3,8 +3,9 @@
 One network, two phases:
   1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller
      (policy + 3 Hz filter + behaviour selector) does in the same state, in DAgger rounds (round 1 driven by
-     stage 1, the rest by the network) with DART action noise. The paper warm-starts with PPO on an imitation
-     reward (Sec. II-B-2); here that never left the standing pose, and after the cloning it cost height.
+     stage 1, the rest by the network), with DART action noise where the recipe has it (bc_noise). The paper
+     warm-starts with PPO on an imitation reward (Sec. II-B-2); here that never left the standing pose, and
+     after the cloning it cost height.
   2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV.
 The network sees the flight flag b (16-D observation) and acts alone: no selector, no filter.
 
@@ -53,7 +54,7 @@ JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_selec
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
             critic_privileged=False, h_until_landing=True)
 # Stage 1's jump forward, pronk and flip fail under the cloning's action noise (0.05: jump forward springs
-# seed 2 from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip already at 0.01), and their clones
+# seed 2 from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip at 0.01: 61 %), and their clones
 # learned the failures: cloned without noise, the best-scored round kept.
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
@@ -80,7 +81,7 @@ PRIVILEGED = 3
 PPO = dict(minibatch=128, epochs=10, gamma=0.999, gae_lambda=0.95, clip=0.1, vf_coef=0.5, max_grad_norm=0.5)
 DEFAULTS = common.RUN | dict(init="") | PPO
 HELP = dict(init="the stage-1 policy file to start from (required)")
-FLAGS = ("task", "robot", "init", *list(common.RUN)[2:])  # the run's settings and --init; the rest: --set
+FLAGS = ("task", "robot", "init", *(k for k in common.RUN if k not in ("task", "robot")))  # the rest: --set
 config = functools.partial(common.settings, DEFAULTS, RECIPES)  # a run's settings, e.g. config(task="pronk", init=...)
 
 
@@ -340,7 +341,7 @@ def train(cfg):
              "(the fine-tuned networks must be scored too)"),
             (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"), "h_until_landing is for the "
              f"single jumps (jump_in_place, jump_forward), not {cfg.task}")))
-    go1_env.robot_springs(cfg.robot, vars(cfg))
+    go1_env.robot_springs(cfg.robot, vars(cfg))  # the spring flags, checked before the stage-1 file is read
     stage1_params, stage1_meta = go1_env.load_policy(cfg.init, cfg.task, cfg.robot, stage=1)
     springs, note = go1_env.trained_springs(cfg.init, stage1_meta, vars(cfg))
     if note:
@@ -411,8 +412,9 @@ def train(cfg):
             t_learn = time.time() - t0 - t_collect
             imit_err = float(np.concatenate([p["imit_err"] for p in parts]).mean())
             means = episode_means(parts)  # the return, the metrics and the reward terms
+            mean_return = means.pop("return")
             row = {"update": st["update"], "env_steps": st["env_steps"], "wall_time": round(time.time() - t_start, 2),
-                   "mean_return": means.pop("return"), "imitation_error": imit_err, "episodes": len(parts),
+                   "mean_return": mean_return, "imitation_error": imit_err, "episodes": len(parts),
                    "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": pg_loss, "v_loss": v_loss,
                    "learn_frac": t_learn / (t_learn + t_collect), **means}
             selected = ""

@@ -44,7 +44,8 @@ def load(path):
 
 
 def collect(results_dir):
-    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1", "progress_stage1", ...}}}: SEED_FILES'."""
+    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1", "progress_stage1", ...}}}, from each seed
+    folder's SEED_FILES (rand_: on randomised robots)."""
     out = {}
     for d in sorted(glob.glob(os.path.join(results_dir, "*", "seed*"))):
         m = re.fullmatch(r"seed(\d+)", os.path.basename(d))

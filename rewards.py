@@ -142,10 +142,11 @@ def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
 def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
                   max_z=0.0, back_pitch=0.0, landed=False, c=None):
     """Sparse stage-1 reward at the episode's end: (total, terms). c: the constants (default STAGE1[task]).
-    rise: the trunk's largest rise over its start height (h_bar); theta_bar: largest |pitch| [rad]; drift: largest
-    horizontal distance from the start (jump in place's d); forward: largest forward travel (jump forward's d_bar) [m];
-    early: ended by early termination. Pronk: apex_rises, jump_distances per counted jump [m], t_n = episode time
-    / time limit; back-flip: max_z [m], back_pitch: largest backward rotation [rad], landed: the flip succeeded."""
+    rise: the trunk's largest rise over its start height [m] (h_bar); theta_bar: largest |pitch| [rad]; drift:
+    largest horizontal distance from the start [m] (jump in place's d); forward: largest forward travel [m] (jump
+    forward's d_bar); early: ended by early termination. Pronk: apex_rises, jump_distances per counted jump [m],
+    t_n = episode time / time limit; back-flip: max_z [m], back_pitch: largest backward rotation [rad], landed: the
+    flip succeeded."""
     c = STAGE1[task] if c is None else c
     if task == "pronk":
         terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
