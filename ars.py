@@ -45,8 +45,8 @@ SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_
               restarts=6, restart_frac=0.1, low_pass=True, selector=True, hidden=0)  # low_pass, selector: Sec. II-C's
 # filter and behaviour selector; hidden 0: Eq. (1)'s linear policy (n > 0: a tanh layer of n units, Sec. IV-B)
 RECIPES = {
-    # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m (after stage 2 0.947 m), on
-    # 3 M 0.758 m (1.107 m); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
+    # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m, on 3 M 0.758 m (0.947 and
+    # 1.117 m after the stage 2 of that time); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
     "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),
     "jump_forward": SEARCH | dict(max_env_steps=3_000_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
