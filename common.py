@@ -176,11 +176,12 @@ def trim_progress(path, names, key, last):
 def check_output(path):
     """An output's path, before any work: its folder exists and is writable, and it is no folder."""
     folder = os.path.dirname(os.path.abspath(path))
-    for bad, why in ((os.path.exists(folder) and not os.path.isdir(folder), f"{folder} is not a folder"),
-                     (not os.path.exists(folder), f"{folder} does not exist"), (os.path.isdir(path), "it is a folder"),
-                     (not os.access(folder, os.W_OK), "the folder is read-only")):
-        if bad:
-            raise ValueError(f"cannot write {path}: {why}")
+    if not os.path.isdir(folder):
+        state = "is not a folder" if os.path.exists(folder) else "does not exist"
+        raise ValueError(f"cannot write {path}: {folder} {state}")
+    if os.path.isdir(path) or not os.access(folder, os.W_OK):
+        state = "it is a folder" if os.path.isdir(path) else "the folder is read-only"
+        raise ValueError(f"cannot write {path}: {state}")
 
 
 def start_run(cfg, stage, checkpoint, **extra):
