@@ -1,13 +1,11 @@
-"""Reward terms of the paper (Sec. III-D, Tables III and IV; pronk and back-flip: Appendix B), pure numpy. Every
-reward is a total plus a dict of its named terms, so each term can be logged and tested without PyBullet. The
-constants live in two tables, STAGE1 (Table III) and STAGE2 (Table IV).
+"""Reward terms of the paper (Sec. III-D, Tables III and IV; pronk and back-flip: Appendix B), pure numpy: each reward
+is a total and a dict of its named terms, logged and tested without PyBullet; the constants are in STAGE1 and STAGE2.
 
 Kernel (Eq. (3)): g(x) = a exp(-b |x|); stage 1's pitch and drift use a exp(-x^2 / b), as the authors' code did.
 Normalisation (Eq. (4)): h_n = clip(h_bar / h_max, 0, 1), d_n likewise; h_bar is the trunk's rise over its start
 height in stage 1, its largest absolute height in stage 2.
 Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. (5)-(7)). Stage 2 is dense:
-r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12)); here jump in place's r_d
-is paid once, at the first touchdown (see STAGE2).
+r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12)).
 """
 import math
 
@@ -28,61 +26,42 @@ STAGE1 = {
                   # chosen here (the paper gives no values): the weights of r_avg and of the total
                   a_theta=0.3, b_theta=0.0225, w_t=0.5, w_s=0.5, k=0.5, w_avg=1.0, w_max=0.5, w_c=0.1, b=0.2),
     # back-flip, the authors': h = clip(max z - 0.3, 0, 0.4) / 0.4, theta_n = max backward pitch / (2 pi),
-    # R = 0.4 theta_n + 0.4 h + h theta_n + 0.2 without early termination
-    "backflip": dict(z_ref=0.3, h_max=0.4, w_h=0.4, w_theta=0.4, w_h_theta=1.0, b=0.2),
+    # R = 0.4 theta_n + 0.4 h + h theta_n + b. Changed here from their b = 0.2 without early termination, because it
+    # scored a flip onto a knee 1.8 against a landed one's 2.0 (85 % landed): the paper's "bonus if the episode ends
+    # successfully", b = 1.0 only when the flip lands (go1_env's success), 95 % (measured, see NOTES.md)
+    "backflip": dict(z_ref=0.3, h_max=0.4, w_h=0.4, w_theta=0.4, w_h_theta=1.0, b=1.0, b_landed_only=True),
 }
 
-# Back-flip, changed here from the authors' (measured, see NOTES.md): their b = 0.2, paid to every episode without
-# early termination, scores a flip onto a knee 1.8 against a landed one's 2.0 (85 % landed). The paper's "bonus if
-# the episode ends successfully": b = 1.0, paid only when the flip lands (go1_env's success), 95 %. Paid to every
-# episode, b = 1.0 made standing still worth the most.
-STAGE1["backflip"].update(b=1.0, b_landed_only=True)
-
 # --- Table IV: stage-2 (PPO) constants -----------------------------------------------------------
+# Changed here from Table IV where a comment gives its value (measured, see NOTES.md): its r_h from h_min 0.29 pays the
+# standing robot (0.33 m) at every step, 3.22 an episode against 2.57 for a 0.87 m jump; h_min 0.45 clears any stance.
+# Jump in place's r_d, paid every step, was 0.02-0.04 per episode and let the landing point wander: it is paid once,
+# at the first touchdown, a_d exp(-b_d d) h_n, d = |x - x0| then, h_n the jump's height over h_min. Jump forward's
+# d = x - x0, paid to the end, taught hopping: it is held from the first touchdown on.
 STAGE2 = {
-    "jump_in_place": dict(a_h=0.01, h_min=0.29, h_max=1.3,  # r_h on trunk height z [m] (a_h, h_min changed below)
+    "jump_in_place": dict(a_h=0.05, h_min=0.45, h_max=1.3,  # r_h on trunk height z [m] (Table IV: a_h 0.01, h_min 0.29)
                           a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
-                          a_d=6.5e-4, b_d=40.0,  # r_d = g_d(d), d = horizontal drift [m] (changed below)
+                          a_d=3.0, b_d=5.0,  # r_d = g_d(d), d = horizontal drift [m] (Table IV: 6.5e-4, 40)
                           a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
                           a_theta=4.2e-3, b_theta=26.0,  # r_theta = g_theta(theta) [rad]
-                          m=0.25),  # end penalty -m h_bar on early termination
-    "jump_forward": dict(a_h=6.5e-3, h_min=0.29, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # a_h, h_min changed below
-                         k_d=1.52e-2, d_max=1.3,  # r_d = k_d clip(d, 0, d_max), d the travel [m] (d_max changed below)
+                          m=0.25,  # end penalty -m h_bar on early termination
+                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Table IV: every step)
+    "jump_forward": dict(a_h=0.02, h_min=0.45, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # Table IV: a_h 6.5e-3, h_min 0.29
+                         k_d=1.52e-2, d_max=2.0,  # r_d = k_d clip(d, 0, d_max), d the travel [m] (Table IV: d_max 1.3)
                          a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
-                         b=0.025),  # end bonus b (h_bar + d_bar) without early termination
+                         b=0.025,  # end bonus b (h_bar + d_bar) without early termination
+                         d_until_landing=True),  # d held from the first touchdown on (Table IV: x - x0 to the end)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
-    "pronk": dict(a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as jump forward, a lower cap (chosen here)
+    "pronk": dict(a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as Table IV's jump forward, a lower cap (chosen here)
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                   a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
-                  # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s). With w_j 0.05
-                  # at first, a robot standing still for 6 s earned 6.6 and the stage-1 pronk 4.3 (measured): 1.0 per
-                  # good jump makes the pronk worth more than standing.
+                  # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s); with w_j 0.05
+                  # standing still for 6 s earned more than the stage-1 pronk (measured)
                   w_j=1.0, l_j=0.5, good=0.5),
     "backflip": dict(a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
                      a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
                      w_bonus=1.0),  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
 }
-
-# Jump in place, changed here from Table IV (a_h 0.01, h_min 0.29; measured, see NOTES.md): those pay the standing
-# robot (0.33 m) every step, 3.22 per episode against 2.57 for a 0.87 m jump, and fine-tuning lowered the jump.
-# h_min 0.45 clears the tallest stance (about 0.39 m), as the paper says h_min should, and a_h 0.05 makes the
-# stage-1 jump worth 1.3 more than standing (rigid 0.55).
-STAGE2["jump_in_place"].update(a_h=0.05, h_min=0.45)
-# Jump in place, changed here from Table IV (measured, see NOTES.md): r_d is paid once, at the first touchdown,
-# a_d exp(-b_d d) h_n with d = |x - x0| then and h_n the jump's height over h_min. Table IV's (a_d 6.5e-4, b_d 40,
-# every step) paid 0.02-0.04 per episode: seed 2 landed +0.25 m ahead. Paid every step after the touchdown, it
-# taught seed 1 to hop 7 cm at once and stand. a_d 0.5, b_d 5 still let rigid seed 2 land +0.47 m ahead (the kernel
-# is flat there); a_d 1.0, b_d 2 left rigid seed 1 at +0.30 m; a_d 3.0, b_d 2 held it to -0.01 m but left rigid seed 3
-# at +0.31 m; b_d 5, steeper near the take-off point, brought that seed to +0.12 m and springs seed 2 from 85 % to 90 %.
-STAGE2["jump_in_place"].update(d_at_touchdown=True, a_d=3.0, b_d=5.0)
-# Jump forward, changed here from Table IV (measured, see NOTES.md): with d = x - x0 paid at every step to the end,
-# fine-tuning learnt three to ten short hops (first jump 0.33-0.56 m against stage 1's 0.86 m). The task is one
-# jump: d (in r_d and d_bar) is held at its value at the first touchdown.
-STAGE2["jump_forward"].update(d_until_landing=True)
-# Jump forward, changed here from Table IV (measured, see NOTES.md): r_h pays a_h = 0.02 (not 6.5e-3) only over
-# h_min = 0.45 m (0.29 m pays standing), and d_max = 2.0 m (1.3 m bound the paid travel). Under Table IV's row the
-# springs jump stayed at 1.008 m (apex 0.60 m); under this one 1.284 m (rigid 1.027 m).
-STAGE2["jump_forward"].update(a_h=0.02, h_min=0.45, d_max=2.0)
 
 
 # --- shared helpers ------------------------------------------------------------------------------
@@ -108,13 +87,11 @@ def p_single_jump(apex_rise, distance, c):
 
 
 def jump_entropy(p):
-    """S(p_j): entropy of the jump performances normalised to sum 1, over log n, in [0, 1]: 1 if every jump is
-    alike, 0 for fewer than two jumps or all-zero jumps."""
+    """S(p_j): entropy of the jumps' p normalised to sum 1, over log n: 1 if all are alike, 0 for < 2 or all-zero."""
     p = np.asarray(p, dtype=float)
     if p.size < 2 or p.sum() <= 0.0:
         return 0.0
-    q = p / p.sum()
-    q = q[q > 0]
+    q = p[p > 0] / p.sum()
     return float(-(q * np.log(q)).sum() / math.log(p.size))
 
 
@@ -141,12 +118,10 @@ def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
 
 def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
                   max_z=0.0, back_pitch=0.0, landed=False, c=None):
-    """Sparse stage-1 reward at the episode's end: (total, terms). c: the constants (default STAGE1[task]).
-    rise: the trunk's largest rise over its start height [m] (h_bar); theta_bar: largest |pitch| [rad]; drift:
-    largest horizontal distance from the start [m] (jump in place's d); forward: largest forward travel [m] (jump
-    forward's d_bar); early: ended by early termination. Pronk: apex_rises, jump_distances per counted jump [m],
-    t_n = episode time / time limit; back-flip: max_z [m], back_pitch: largest backward rotation [rad], landed: the
-    flip succeeded."""
+    """Sparse stage-1 reward at the episode's end: (total, terms); c: the constants (default STAGE1[task]). The
+    episode's largest: rise of the trunk over its start (h_bar) [m], |pitch| [rad], |x - x0| (jump in place's d) and
+    x - x0 (jump forward's d_bar) [m]; early: ended by early termination. Pronk: apex rise and distance per counted
+    jump [m], t_n = time / time limit; back-flip: max z [m], largest backward rotation [rad], landed: it succeeded."""
     c = STAGE1[task] if c is None else c
     if task == "pronk":
         terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
@@ -215,16 +190,13 @@ def r_j(p_jumps, c):
 
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
-    """Dense stage-2 reward of one policy step: (total, terms), Eq. (8). c: the constants (default STAGE2[task]).
-    h [m] trunk height now; f [N] average force per foot in contact; drift [m] horizontal distance from
-    the start (None: not paid yet); forward [m] forward travel; delta_tau (6,) [N m]; theta [rad] pitch;
-    done: this is the last step; early: it ended by early termination; h_bar, d_bar: the episode's
-    largest height [m] and forward travel [m] so far. Pronk: energy [J] of the step and, on the step
-    a jump lands, landed_jumps = [(apex rise, distance), ...] of the episode so far. Back-flip:
-    back_pitch, max_back_pitch [rad] backward rotation now and its largest so far."""
+    """Dense stage-2 reward of one policy step: (total, terms), Eq. (8); c: the constants (default STAGE2[task]).
+    Now: trunk height h [m], average force per foot in contact f [N], |x - x0| (None: not paid) and x - x0 [m],
+    delta_tau (6,) [N m], pitch theta [rad]; done: the last step; early: ended by early termination; h_bar, d_bar:
+    the largest height and x - x0 so far [m]. Pronk: the step's energy [J]; on the step a jump lands, landed_jumps
+    = [(apex rise, distance), ...] so far. Back-flip: the backward rotation now and its largest so far [rad]."""
     c = STAGE2[task] if c is None else c
-    # the back-flip's r_theta rewards the pitch, not penalises it: a_theta theta_n, theta_n = clip(backward rotation
-    # / 2 pi, 0, 1) (Appendix B-2, after Eq. (16))
+    # Appendix B-2: the back-flip's r_theta pays a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1)
     theta_term = c["a_theta"] * normalise(back_pitch, 2 * math.pi) if task == "backflip" else r_theta(theta, c)
     terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c), "r_theta": theta_term}
     if task == "backflip":  # Appendix B-2: no r_d; the bonus of Eq. (17)
