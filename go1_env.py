@@ -192,8 +192,6 @@ class Go1Env:
         self.max_steps = int(round(time_limit / POLICY_DT))
         self.rng, self.rand_rng = np.random.default_rng(seed), np.random.default_rng([seed, 1])  # noise; robot draws
         self.spring_params = spring_params or SpringParams()
-        self.springs = Springs(self.spring_params)
-        self.rand = None
         self.kp, self.kd = KP[self.springs_on].tolist(), KD.tolist()
         self.kp_land, self.kd_land = [KP_LANDING] * 12, [KD_LANDING] * 12
         calf = CALF_RANGE[self.springs_on]  # (6,) joint targets for a = -1 and a = +1:
@@ -216,6 +214,7 @@ class Go1Env:
         self.plane = p.loadURDF("plane.urdf")
         p.changeDynamics(self.plane, -1, lateralFriction=1.0)
         self.robot_id = robot = self._load_robot(rand)
+        self.rand, self.springs = rand, Springs(self.spring_params)  # a drawn robot's springs: below
         names = {p.getJointInfo(robot, j)[1].decode(): j for j in range(p.getNumJoints(robot))}
         links = {p.getJointInfo(robot, j)[12].decode(): j for j in range(p.getNumJoints(robot))}
         self.joint_ids = [names[n] for n in JOINT_NAMES]
@@ -227,7 +226,7 @@ class Go1Env:
                 mass, _, inertia = p.getDynamicsInfo(robot, link)[:3]
                 p.changeDynamics(robot, link, mass=mass * scale, localInertiaDiagonal=[i * scale for i in inertia])
             p.changeDynamics(self.plane, -1, lateralFriction=rand["friction"])
-            self.springs.set_params(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
+            self.springs = Springs(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
         p.setJointMotorControlArray(robot, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)  # motors off
         # the 1 kHz calls, bound once with their arguments (vectorised joint calls: measured faster)
         self._joint_states = functools.partial(p.getJointStates, robot, self.joint_ids)
@@ -295,8 +294,7 @@ class Go1Env:
         if seed is not None:
             self.rng, self.rand_rng = np.random.default_rng(seed), np.random.default_rng([seed, 1])
         if self.randomize:
-            self.rand = draw_randomization(self.rand_rng)
-            self._build_world(self.rand)  # a new robot: rebuild and settle it (about 25 ms)
+            self._build_world(draw_randomization(self.rand_rng))  # a new robot: rebuild and settle it (about 25 ms)
         self.p.restoreState(self._state_id)
         self.t = 0
         pos, self.orn = self._base_pose()

@@ -1,13 +1,12 @@
 """Parallel springs on the Go1's sagittal joints (paper Appendix A), pure numpy.
 
 A spring sits beside each thigh and calf motor and acts on the *measured* joint angle, tau_s = -k (q - q0) - c qdot
-(Appendix A writes k (q_ref - q0) + c qdot_ref: the commanded angle and the opposite sign; a physical spring
-feels the measured angle and pushes back.) It is compression-only: the thigh spring pushes back only while
-q >= q0 (thigh swung back past its rest angle, the leg crouched), the calf spring only while q <= q0 (knee
-folded past its rest angle); on the other side k = c = 0. The spring torque is added to the clipped motor
-torque and is itself not clipped. At the homing calf angle -pi/2, 0.3 rad past the calf's rest angle, the
-calf spring (k 30 N m/rad) is preloaded with 30 * 0.3 = +9 N m.
-Joint order is the robot's: FR, FL, RR, RL legs, each (hip, thigh, calf), 12 joints in all.
+(not in the paper, whose k (q_ref - q0) + c qdot_ref takes the commanded angle and the opposite sign, because a
+physical spring feels the measured angle and pushes back). It is compression-only: the thigh spring acts only while
+q >= q0 (thigh swung back past its rest angle, the leg crouched), the calf spring only while q <= q0 (knee folded past
+its rest angle); elsewhere k = c = 0. Its torque is added to the clipped motor torque, itself unclipped. At the homing
+calf angle -pi/2, 0.3 rad past the calf's rest angle, the calf spring (k 30 N m/rad) is preloaded with 9 N m.
+Joints in the robot's order: FR, FL, RR, RL legs, each (hip, thigh, calf).
 
     python springs.py           # prints the torque-angle curve of thigh and calf
 """
@@ -39,12 +38,9 @@ class Springs:
     """Compression-only parallel springs for the 12 joints."""
 
     def __init__(self, params=None):
-        self.set_params(params or SpringParams())
-
-    def set_params(self, p):
-        """Per joint, in the robot's order: (k [N m/rad], c [N m s/rad], q0 [rad], side), side +1 where the spring
-        is active while q >= q0 (hip, thigh), -1 while q <= q0 (calf); the hip is damped only with a hip spring."""
-        self.params = p
+        p = params or SpringParams()
+        # per joint, in the robot's order: (k [N m/rad], c [N m s/rad], q0 [rad], side), side +1 where the spring is
+        # active while q >= q0 (hip, thigh), -1 while q <= q0 (calf); the hip is damped only with a hip spring
         self._rows = ((p.k_hip, p.c if p.k_hip > 0 else 0.0, p.q0_hip, 1.0), (p.k_thigh, p.c, p.q0_thigh, 1.0),
                       (p.k_calf, p.c, p.q0_calf, -1.0)) * 4
 

@@ -1473,7 +1473,6 @@ def test_randomization_payload_is_part_of_the_rigid_trunk():
         r = {k: ([v[0]] * 16 if k == "leg_mass_scale" else v[0]) for k, v in go1_env.RANDOMIZATION.items()}
         r.update(payload_mass=mass, payload_x=0.1, payload_z=0.05)
         env = Go1Env("jump_in_place", obs_noise=False)
-        env.rand = r
         env._build_world(r)
         return env
     nominal = Go1Env("jump_in_place", obs_noise=False)
