@@ -1,19 +1,17 @@
 """The Go1 world: PyBullet simulation, observation, action, termination, episode metrics, the stage-1 controller
-(linear policy, 3 Hz filter, behaviour selector) that stage 2 imitates, stage 2's network as a controller, and
-the policy files of both stages. numpy + pybullet only.
+(linear policy, 3 Hz filter, behaviour selector) that stage 2 imitates, stage 2's network as a controller, and the
+policy files of both stages. numpy + pybullet only.
 
     env = Go1Env("jump_in_place", springs=True, obs_noise=True, seed=0)   # render=True: the PyBullet GUI
     obs, info = env.reset()
     obs, reward, terminated, truncated, info = env.step(action)   # action in [-1, 1]^6
     python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
 
-Observation (Sec. III-A), 15-D, 16-D with the flight flag: [h, hdot, theta, q_bar (6), qdot_bar (6), (b)]
-h: trunk-origin height [m]; hdot: its vertical velocity [m/s]; theta: pitch [rad], the angle of the trunk x-axis
-in the world x-z plane, unwrapped over the episode (positive = nose down, so a back-flip turns it towards -2 pi);
-q_bar, qdot_bar: left/right average per joint (front hip, thigh, calf, rear hip, thigh, calf), the left hip's
-sign flipped; b: the flight flag (pronk: airborne now; single jumps: 1 from take-off on, see _observation).
-Action (Sec. III-B), 6-D [front hip, thigh, calf, rear hip, thigh, calf] in [-1, 1], mapped linearly to joint
-targets; the left legs copy the right ones with the hip negated.
+Observation (Sec. III-A), 15-D, 16-D with the flight flag: [h, hdot, theta, q_bar (6), qdot_bar (6), (b)]: trunk-origin
+height [m], its vertical velocity [m/s], pitch [rad] (the trunk x-axis' angle in the world x-z plane, unwrapped, nose
+down positive: a back-flip turns it towards -2 pi), left/right averages per joint (front hip, thigh, calf, rear hip,
+thigh, calf; left hip negated), the flight flag (see _observation). Action (Sec. III-B), 6-D, the same joints, in
+[-1, 1], mapped linearly to joint targets; the left legs copy the right ones, hip negated.
 
 Episode metrics, measured every physics step (1 kHz), returned in info["metrics"] at the end:
     max_height     largest absolute trunk-origin z [m] (paper Table I "height")
@@ -53,8 +51,8 @@ def _quiet_c_stdout():
         ctypes.CDLL(None).fflush(None)  # C stdio buffers the banner: flush it into /dev/null, not later
         for fd, old in zip((1, 2), saved):
             os.dup2(old, fd)
-        for fd in saved + [null]:
-            os.close(fd)
+            os.close(old)
+        os.close(null)
 
 
 with _quiet_c_stdout():
@@ -84,7 +82,7 @@ HOME_Q = np.tile([0.0, math.pi / 4, -math.pi / 2], 4)  # (12,) homing pose [rad]
 TORQUE_LIMIT = [23.7, 23.7, 33.55] * 4  # (12,) motor torque clip [N m]: the authors' (the URDF's calf: 35.55)
 KP = {True: np.full(12, 75.0), False: np.tile([55.0, 60.0, 60.0], 4)}  # springs -> gains
 KD = np.tile([0.8, 1.0, 1.0], 4)  # both robots
-KP_LANDING, KD_LANDING = 60.0, 1.5  # softer landing PD (Sec. II-C; tunable)
+KP_LANDING, KD_LANDING = [60.0] * 12, [1.5] * 12  # softer landing PD (Sec. II-C; tunable)
 
 # --- observation (Sec. III-A) ------------------------------------------------------------------
 OBS_H, OBS_HDOT, OBS_THETA = 0, 1, 2
@@ -125,18 +123,11 @@ def draw_randomization(rng, n_leg_links=16):
             for name, (_, lo, hi) in RANDOMIZATION.items()}
 
 
-# per task: (time limit [s], tilt termination, upper bound of the rear thigh target [rad]). The authors' 3 s for the
-# single jumps; the pronk's 6 s (not in the paper) fits five or more jumps; the back-flip has no tilt termination,
-# and its rear thigh may swing to pi/2 to tuck (authors' setting)
+# per task: (time limit [s], tilt termination, upper bound of the rear thigh target [rad]), the authors' but for the
+# pronk's 6 s (not in the paper, because it fits five or more jumps); the back-flip's rear thigh may tuck to pi/2
 TASKS = {"jump_in_place": (3.0, True, THIGH_RANGE[1]), "jump_forward": (3.0, True, THIGH_RANGE[1]),
          "pronk": (6.0, True, THIGH_RANGE[1]), "backflip": (3.0, False, math.pi / 2)}
 ROBOTS = ("springs", "rigid")
-
-
-def check_task(task):
-    if task not in TASKS:
-        raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
-    return TASKS[task]
 
 
 def pitch_from_quaternion(qx, qy, qz, qw):
@@ -153,9 +144,8 @@ def unwrap(prev_unwrapped, wrapped):
 
 def symmetric(x12):
     """(12,) per-joint values -> (6,) left/right averages, left hip sign flipped (Sec. III-A)."""
-    x = np.asarray(x12)
-    return np.array([(x[0] - x[3]) / 2, (x[1] + x[4]) / 2, (x[2] + x[5]) / 2,
-                     (x[6] - x[9]) / 2, (x[7] + x[10]) / 2, (x[8] + x[11]) / 2])
+    x = np.asarray(x12, dtype=float).reshape(2, 2, 3)  # (front, rear) x (right, left) x (hip, thigh, calf)
+    return ((x[:, 0] + x[:, 1] * [-1.0, 1.0, 1.0]) / 2).ravel()
 
 
 class _Client:
@@ -178,26 +168,24 @@ class Go1Env:
 
     def __init__(self, task, springs=True, obs_noise=True, seed=0, flight_flag=False, reward_stage=1, render=False,
                  spring_params=None, randomize=False, h_until_landing=False, reward_c=None):
+        if task not in TASKS:
+            raise ValueError(f"unknown task {task!r}; choose one of {', '.join(TASKS)}")
         self.task_name = task
-        time_limit, self.tilt_termination, rear_thigh_high = check_task(task)
-        if reward_stage not in (1, 2):
-            raise ValueError(f"reward_stage must be 1 (sparse, ARS) or 2 (dense, PPO), got {reward_stage!r}")
+        time_limit, self.tilt_termination, rear_thigh_high = TASKS[task]
         self.springs_on, self.obs_noise, self.flight_flag = bool(springs), bool(obs_noise), bool(flight_flag)
         self.reward_stage, self.randomize = reward_stage, bool(randomize)
         self.h_until_landing = bool(h_until_landing)  # stage 2's r_h stops paying at the first landing
-        # the task's reward constants: rewards.py's table, or those a run's config records (reward_c)
-        self.reward_c = reward_c or (rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2).get(task)
+        self.reward_c = reward_c or (rewards.STAGE1 if reward_stage == 1 else rewards.STAGE2).get(task)  # or recorded
         self._track_energy = reward_stage == 2 and task == "pronk"  # only the pronk's r_p reads it
         self.obs_dim = OBS_DIM_FLIGHT if self.flight_flag else OBS_DIM
         self.max_steps = int(round(time_limit / POLICY_DT))
         self.rng, self.rand_rng = np.random.default_rng(seed), np.random.default_rng([seed, 1])  # noise; robot draws
         self.spring_params = spring_params or SpringParams()
         self.kp, self.kd = KP[self.springs_on].tolist(), KD.tolist()
-        self.kp_land, self.kd_land = [KP_LANDING] * 12, [KD_LANDING] * 12
         calf = CALF_RANGE[self.springs_on]  # (6,) joint targets for a = -1 and a = +1:
         self.act_low = np.array([HIP_RANGE[0], THIGH_RANGE[0], calf[0]] * 2)
         self.act_high = np.array([HIP_RANGE[1], THIGH_RANGE[1], calf[1], HIP_RANGE[1], rear_thigh_high, calf[1]])
-        self.home_action = self.joints_to_action(HOME_Q)
+        self.home_action = 2.0 * (HOME_Q[[0, 1, 2, 6, 7, 8]] - self.act_low) / (self.act_high - self.act_low) - 1.0
         self.p = _Client(pybullet.GUI if render else pybullet.DIRECT)
         self._build_world()
 
@@ -212,7 +200,7 @@ class Go1Env:
                                    deterministicOverlappingPairs=1)  # else restoreState leaves
         # the contact pairs in the order the last episode made them, and episodes differ by 1e-5
         self.plane = p.loadURDF("plane.urdf")
-        p.changeDynamics(self.plane, -1, lateralFriction=1.0)
+        p.changeDynamics(self.plane, -1, lateralFriction=1.0 if rand is None else rand["friction"])
         self.robot_id = robot = self._load_robot(rand)
         self.rand, self.springs = rand, Springs(self.spring_params)  # a drawn robot's springs: below
         names = {p.getJointInfo(robot, j)[1].decode(): j for j in range(p.getNumJoints(robot))}
@@ -221,17 +209,15 @@ class Go1Env:
         self.foot_slot = {links[n]: i for i, n in enumerate(FOOT_NAMES)}  # foot link -> its place in foot_forces
         for link in range(-1, p.getNumJoints(robot)):
             p.changeDynamics(robot, link, lateralFriction=1.0)
-        if rand is not None:  # the drawn leg masses, friction and springs (the payload came with the robot)
+        if rand is not None:  # the drawn leg masses and springs (the payload came with the robot)
             for link, scale in zip(range(p.getNumJoints(robot)), rand["leg_mass_scale"]):
                 mass, _, inertia = p.getDynamicsInfo(robot, link)[:3]
                 p.changeDynamics(robot, link, mass=mass * scale, localInertiaDiagonal=[i * scale for i in inertia])
-            p.changeDynamics(self.plane, -1, lateralFriction=rand["friction"])
             self.springs = Springs(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
         p.setJointMotorControlArray(robot, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)  # motors off
         # the 1 kHz calls, bound once with their arguments (vectorised joint calls: measured faster)
         self._joint_states = functools.partial(p.getJointStates, robot, self.joint_ids)
         self._set_torques = functools.partial(p.setJointMotorControlArray, robot, self.joint_ids, p.TORQUE_CONTROL)
-        self._step_simulation = p.stepSimulation
         self._ground_contacts = functools.partial(p.getContactPoints, robot, self.plane)
         self._base_pose = functools.partial(p.getBasePositionAndOrientation, robot)
         for j, q in zip(self.joint_ids, HOME_Q):
@@ -241,9 +227,8 @@ class Go1Env:
         self._state_id = p.saveState()
 
     def _load_robot(self, rand):
-        """Load the Go1; a drawn payload rides on it as a fixed child link, one rigid body with the trunk (a
-        separate body held by a fixed constraint, even of 10 g, changed how a stage-1 jump ended). The trunk
-        keeps its own centre of mass, so h, x and pitch are measured as on the nominal robot."""
+        """Load the Go1; a drawn payload rides on it as a fixed child link, one rigid body with the trunk (a separate
+        body on a fixed constraint, even of 10 g, changed how a jump ended); h, x and pitch stay the trunk's own."""
         p = self.p
         if rand is None or rand["payload_mass"] <= 0.0:
             return p.loadURDF(URDF_PATH, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
@@ -274,7 +259,7 @@ class Go1Env:
         if self.springs_on:
             tau = [t + ts for t, ts in zip(tau, self.springs.torque(q, qd))]  # springs add unclipped
         self._set_torques(forces=tau)
-        self._step_simulation()
+        self.p.stepSimulation()
         self._q, self._qd = q, qd
         return tau
 
@@ -283,11 +268,6 @@ class Go1Env:
         """(6,) action in [-1, 1] -> (12,) joint targets, left legs mirrored (hip negated)."""
         t = self.act_low + (np.asarray(action) + 1.0) * 0.5 * (self.act_high - self.act_low)  # front, rear
         return np.array([t[0], t[1], t[2], -t[0], t[1], t[2], t[3], t[4], t[5], -t[3], t[4], t[5]])
-
-    def joints_to_action(self, q12):
-        """Inverse of action_to_joints for the right legs."""
-        t = np.asarray(q12)[[0, 1, 2, 6, 7, 8]]
-        return 2.0 * (t - self.act_low) / (self.act_high - self.act_low) - 1.0
 
     # --- episode -------------------------------------------------------------------------------
     def reset(self, seed=None):
@@ -300,13 +280,12 @@ class Go1Env:
         pos, self.orn = self._base_pose()
         (self.x0, _, self.z0), (self.x, _, self.z) = pos, pos
         self.pitch = self.pitch_unwrapped = self.pitch0 = pitch_from_quaternion(*self.orn)
-        states = self._joint_states()
-        self._q, self._qd = np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        self._q, self._qd = np.array([s[:2] for s in self._joint_states()]).T  # (12,) each
         self._prev_tau6, self.terminated, self._jumps_rewarded, self._step_energy = None, False, 0, 0.0
         # episode trackers (1 kHz); pitch relative to the settled pitch0
         self.m_max_z, self.m_max_drift, self.m_max_forward, self.m_landing_force = pos[2], 0.0, 0.0, 0.0
         self.m_max_abs_pitch = self.m_max_back_pitch = 0.0
-        self.in_flight = self.took_off = False  # took_off: the flight flag's latch (single jumps)
+        self.took_off, self.flight = False, None  # took_off: the flight flag's latch (single jumps)
         self.first_landing_forward = None  # (x - x0, largest x - x0) when the first jump landed
         self.apex_heights, self.jump_distances, self.bad_contact, self._step_force = [], [], None, 0.0
         self._contacts()
@@ -323,7 +302,6 @@ class Go1Env:
                 self.bad_contact = f"link {c[3]} touched the ground"
         self.foot_forces = forces
         self.n_contact = (forces[0] > 0.0) + (forces[1] > 0.0) + (forces[2] > 0.0) + (forces[3] > 0.0)
-        return forces
 
     def _track(self, t_phys):
         """Episode metrics at 1 kHz."""
@@ -336,23 +314,21 @@ class Go1Env:
         self.m_max_drift = max(self.m_max_drift, abs(dx))
         self.m_max_abs_pitch = max(self.m_max_abs_pitch, abs(dpitch))
         self.m_max_back_pitch = max(self.m_max_back_pitch, -dpitch)  # nose up is negative pitch
-        forces = self._contacts()
-        f = sum(forces) / self.n_contact if self.n_contact else 0.0
+        self._contacts()
+        f = sum(self.foot_forces) / self.n_contact if self.n_contact else 0.0
         self._step_force = f  # r_c's f, Eq. (10): the control step's value is its last physics step's
         self.m_landing_force = max(self.m_landing_force, f)
-        if not self.in_flight and self.n_contact == 0:
-            self.in_flight, self.flight_start_t, self.flight_start_x, self.flight_apex = True, t_phys, x, z
-            self.flight_start_z = z
-        elif self.in_flight:
+        if self.flight is None and self.n_contact == 0:
+            self.flight, self.flight_apex = (t_phys, x, z), z  # the take-off's time, x and z
+        elif self.flight is not None:
             self.flight_apex = max(self.flight_apex, z)
             if self.n_contact > 0:
-                self.in_flight = False
-                if (t_phys - self.flight_start_t >= MIN_FLIGHT_TIME - 1e-9
-                        and self.flight_apex >= self.flight_start_z + MIN_FLIGHT_RISE):
+                (t_up, x_up, z_up), self.flight = self.flight, None
+                if t_phys - t_up >= MIN_FLIGHT_TIME - 1e-9 and self.flight_apex >= z_up + MIN_FLIGHT_RISE:
                     if not self.jump_distances:
                         self.first_landing_forward = (x - self.x0, self.m_max_forward)
                     self.apex_heights.append(self.flight_apex)
-                    self.jump_distances.append(x - self.flight_start_x)
+                    self.jump_distances.append(x - x_up)
         self.x, self.z = x, z
 
     def step(self, action, landing=False):
@@ -364,7 +340,7 @@ class Go1Env:
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()}")
         q_ref = HOME_Q.tolist() if landing else self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist()
-        kp, kd = (self.kp_land, self.kd_land) if landing else (self.kp, self.kd)
+        kp, kd = (KP_LANDING, KD_LANDING) if landing else (self.kp, self.kd)
         energy, t0 = 0.0, self.t * POLICY_DT
         for i in range(ACTION_REPEAT):
             tau = self._physics_step(q_ref, kp, kd)
@@ -378,12 +354,12 @@ class Go1Env:
         if not np.all(np.isfinite(obs)):
             terminated, truncated, reason = True, False, "non-finite state"
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
+        self.terminated = terminated
         done = terminated or truncated
         reward, terms = self._reward(done, terminated)
         info = self._info() | {"terms": terms}
         if done:
-            info |= {"reason": reason if terminated else "time limit", "metrics": self.episode_metrics(terminated)}
-        self.terminated = terminated
+            info |= {"reason": reason if terminated else "time limit", "metrics": self.episode_metrics()}
         return obs, reward, terminated, truncated, info
 
     def _termination(self):
@@ -395,9 +371,7 @@ class Go1Env:
             return True, f"trunk below {MIN_HEIGHT} m"
         if self.tilt_termination and self.upright() < MIN_UPRIGHT:
             return True, f"trunk tilted (z . world z < {MIN_UPRIGHT})"
-        if not all(math.isfinite(v) for v in (self.x, self.z, self.pitch)):
-            return True, "non-finite state"
-        return False, ""
+        return False, ""  # a non-finite state: step's check of the observation
 
     def upright(self):
         qx, qy, _, _ = self.orn
@@ -431,7 +405,7 @@ class Go1Env:
                 self.task_name, self.m_max_z - self.z0, self.m_max_abs_pitch, self.m_max_drift, self.m_max_forward,
                 early, apex_rises=[h - self.z0 for h in self.apex_heights], jump_distances=self.jump_distances,
                 t_n=self.t / self.max_steps, max_z=self.m_max_z, back_pitch=self.m_max_back_pitch,
-                landed=self.task_name == "backflip" and self.episode_metrics(early)["success"], c=self.reward_c)
+                landed=self.task_name == "backflip" and self.episode_metrics()["success"], c=self.reward_c)
         tau6 = symmetric(self._tau)
         delta = np.zeros(6) if self._prev_tau6 is None else tau6 - self._prev_tau6
         self._prev_tau6 = tau6
@@ -439,23 +413,21 @@ class Go1Env:
                   if len(self.apex_heights) > self._jumps_rewarded else None)  # a jump landed during this step
         self._jumps_rewarded = len(self.apex_heights)
         forward, d_bar, drift = self.x - self.x0, self.m_max_forward, abs(self.x - self.x0)
-        c = self.reward_c
-        if c.get("d_until_landing"):  # jump forward: the travel is held from the first touchdown on (rewards.py)
+        if self.reward_c.get("d_until_landing"):  # jump forward: the travel is held from the first touchdown on
             forward, d_bar = self.first_landing_forward or (forward, d_bar)
-        if c.get("d_at_touchdown"):  # jump in place: r_d is paid once, at the first touchdown (rewards.py)
+        if self.reward_c.get("d_at_touchdown"):  # jump in place: r_d is paid once, at the first touchdown
             drift = abs(self.first_landing_forward[0]) if landed is not None and len(landed) == 1 else None
         # r_h pays nothing once the first jump has landed: h = 0 is below any h_min
         h = 0.0 if self.h_until_landing and self.first_landing_forward else self.z
         theta = self.pitch_unwrapped - self.pitch0
         return rewards.stage2_reward(self.task_name, h, self._step_force, drift, forward, delta, theta, done, early,
                                      self.m_max_z, d_bar, energy=self._step_energy, landed_jumps=landed,
-                                     back_pitch=-theta, max_back_pitch=self.m_max_back_pitch, c=c)
+                                     back_pitch=-theta, max_back_pitch=self.m_max_back_pitch, c=self.reward_c)
 
-    def episode_metrics(self, terminated=None):
+    def episode_metrics(self):
         """The episode's metrics so far (see the module docstring)."""
-        terminated = self.terminated if terminated is None else terminated
         rotation = self.pitch_unwrapped - self.pitch0
-        success = (not terminated and self.upright() > MIN_UPRIGHT
+        success = (not self.terminated and self.upright() > MIN_UPRIGHT
                    and (self.task_name != "backflip" or -rotation >= BACKFLIP_MIN_ROTATION)
                    and (self.task_name not in ("jump_in_place", "jump_forward") or len(self.apex_heights) >= 1))
         return {"max_height": float(self.m_max_z),
@@ -475,9 +447,8 @@ BUTTER_B = np.array([0.0078202, 0.0156404, 0.0078202])  # 2nd-order Butterworth,
 BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
 FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
 BACKFLIP_TUCK = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])  # thighs up, calves folded
-# [rad] backward rotation that ends the tuck. With the authors' 5 pi / 8 (1.96 rad), ARS found a flip that
-# over-rotated onto a knee in 10 of 20 evaluation episodes (measured, see NOTES.md); untucking at 1.2 rad
-# slows the turn sooner, and ARS with the same budget found one that lands.
+# [rad] backward rotation that ends the tuck. Not the authors' 5 pi / 8 (1.96 rad), because with it ARS found a flip
+# that over-rotated onto a knee in 10 of 20 episodes; untucked at 1.2 rad, the turn slows sooner and lands (NOTES.md)
 BACKFLIP_TUCK_UNTIL = 1.2
 
 
@@ -488,8 +459,7 @@ class LowPassFilter:
         self.reset(initial)
 
     def reset(self, initial):
-        x0 = np.array(initial, dtype=float)
-        self.x, self.y = [x0.copy(), x0.copy()], [x0.copy(), x0.copy()]  # x[k-1], x[k-2] and y[k-1], y[k-2]
+        self.x = self.y = [np.array(initial, dtype=float)] * 2  # x[k-1], x[k-2] and y[k-1], y[k-2]
 
     def __call__(self, x):
         b, a = BUTTER_B, BUTTER_A
@@ -517,15 +487,13 @@ class Stage1Controller:
     low_pass=False: no filter; selector=False: the policy acts throughout, normal gains (exercises, not the paper)."""
 
     def __init__(self, params, home_action, task, low_pass=True, selector=True):
-        check_task(task)
         self.params, self.home, self.task = params, np.asarray(home_action, dtype=float), task
         self.low_pass, self.selector = low_pass, selector
-        self.filter = LowPassFilter(self.home)
         self.reset()
 
     def reset(self):
         self.phase = "takeoff"
-        self.filter.reset(self.home)
+        self.filter = LowPassFilter(self.home)
         self.last_takeoff = self.home.copy()
         self.past_apex = self.tuck_done = False
 
