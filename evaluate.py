@@ -5,6 +5,7 @@ or groups of files compared over their training seeds. The metrics are defined o
     python evaluate.py results/jump_in_place_springs/seed1/stage2.npz --gif jump.gif   # or --gui: live
     python evaluate.py --compare A1,A2,A3 B1,B2,B3    # two settings, three training seeds each
 """
+import contextlib
 import json
 import os
 import signal
@@ -22,6 +23,12 @@ COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force"
 GIF_FPS, GIF_SIZE = 25, (320, 240)
 
 
+def spread(values, shown):
+    """'median [min, max]' of values, each shown by shown(v); the median alone for one value."""
+    v = sorted(values)
+    return shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
+
+
 def policy_env(path, springs=None, **kw):
     """-> (meta, env, controller) of a policy file, on the robot it was trained on with the flags `springs` on top."""
     arrays, meta = go1_env.load_policy(path)
@@ -35,10 +42,10 @@ def policy_env(path, springs=None, **kw):
     return meta, env, go1_env.policy_controller(arrays, meta, env)
 
 
-def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, springs=None):
+def evaluate(path, episodes=20, seed=1000, randomize=False, springs=None):
     """Episodes with observation noise as in training, on seeds seed, seed+1, ... (never training's) -> the JSON
     report: {"task", ..., "episodes": [metrics + "trajectory": rows (t, x, z, pitch) at 100 Hz], "summary"}."""
-    meta, env, controller = policy_env(path, springs, obs_noise=obs_noise, randomize=randomize)
+    meta, env, controller = policy_env(path, springs, randomize=randomize)
     eps = []
     for i in range(episodes):
         total, info, traj = go1_env.run_episode(env, controller, seed=seed + i, record=True)
@@ -54,9 +61,8 @@ def evaluate(path, episodes=20, seed=1000, obs_noise=True, randomize=False, spri
 
 
 def compare(groups, episodes=20, seed=1000, labels=None, **kw):
-    """Groups of policy files, one setting each on different training seeds -> (lines: each group's median [min, max]
-    of the files' episode means, then each later group's paired difference from the first (files paired in order);
-    the files' summaries, a list per group; the groups' labels)."""
+    """Groups of policy files, a setting each on one file per training seed -> (lines: each group's median [min, max]
+    of the files' episode means, then each later group's paired difference from the first; the summaries; labels)."""
     if len(groups) < 2 or any(not g for g in groups):
         raise ValueError("--compare needs two or more groups of policy files, each a comma-separated list")
     if any(len(g) != len(groups[0]) for g in groups):
@@ -69,31 +75,24 @@ def compare(groups, episodes=20, seed=1000, labels=None, **kw):
     tables = [np.array([[m[k]["mean"] for k, _, _ in COMPARED] for m in group]) for group in means]  # files x metrics
     rows = [(f"{label} ({len(t)})", t) for label, t in zip(labels, tables)]
     rows += [(f"{label} - {labels[0]}", t - tables[0]) for label, t in zip(labels[1:], tables[1:])]  # files paired
+    cells = [("", [k.replace("_", " ") + unit for k, unit, _ in COMPARED])] + [  # a header, then the rows
+        (label, [spread(v, f"{{:+.{d}f}}".format) for v, (_, _, d) in zip(t.T, COMPARED)]) for label, t in rows]
     width = max(len(label) for label in labels) * 2 + 4  # "B - A" fits
-    lines = [f"{'':{width}s}" + "".join(f"{k.replace('_', ' ') + unit:>26s}" for k, unit, _ in COMPARED)]
-    for label, t in rows:
-        cells = [f"{np.median(v):+.{d}f}" + (f" [{min(v):+.{d}f}, {max(v):+.{d}f}]" if len(v) > 1 else "")
-                 for v, (_, _, d) in zip(t.T, COMPARED)]
-        lines.append(f"{label:{width}s}" + "".join(f"{c:>26s}" for c in cells))
-    return lines, means, labels
+    return [f"{label:{width}s}" + "".join(f"{c:>26s}" for c in row) for label, row in cells], means, labels
 
 
 def plot_compare(path, labels, means):
     """Each compared metric over the groups: a dot per policy file (training seed), a line through the medians."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    fig, axes = plt.subplots(1, len(COMPARED), figsize=(3.2 * len(COMPARED), 3))
-    for ax, (key, unit, _) in zip(axes, COMPARED):
-        values = [[m[key]["mean"] for m in group] for group in means]
-        for i, v in enumerate(values):
-            ax.plot([i] * len(v), v, "o", color="tab:blue", alpha=0.6)
-        ax.plot(range(len(values)), [np.median(v) for v in values], "-", color="tab:orange", label="median")
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=(3.2 * len(COMPARED), 3))
+    for ax, (key, unit, _) in zip(fig.subplots(1, len(COMPARED)), COMPARED):
+        values = np.array([[m[key]["mean"] for m in group] for group in means])  # groups x files
+        ax.plot(np.repeat(range(len(values)), values.shape[1]), values.ravel(), "o", color="tab:blue", alpha=0.6)
+        ax.plot(range(len(values)), np.median(values, axis=1), "-", color="tab:orange", label="median")
         ax.set(xticks=range(len(labels)), title=key.replace("_", " ") + unit)
         ax.set_xticklabels(labels, fontsize=7)
-    axes[0].legend(fontsize=7)
-    common.write_file(path, lambda f: fig.savefig(f, format="png", dpi=90, bbox_inches="tight"), kept="")
-    plt.close(fig)
+    fig.axes[0].legend(fontsize=7)
+    common.write_file(path, lambda f: fig.savefig(f, dpi=90, bbox_inches="tight"), kept="")
 
 
 def render_gif(path, policy_path, seed=1000, strip="", springs=None):
@@ -115,9 +114,8 @@ def render_gif(path, policy_path, seed=1000, strip="", springs=None):
     common.write_file(path, lambda f: frames[0].save(f, format="GIF", save_all=True, append_images=frames[1:],
                                                      duration=int(1000 / GIF_FPS), loop=0), kept="")
     if strip:
-        sheet = Image.new("RGB", (6 * width, height))
-        for i, k in enumerate(np.linspace(0, min(len(frames) - 1, int(1.6 * GIF_FPS)), 6)):
-            sheet.paste(frames[int(k)], (i * width, 0))
+        six = np.linspace(0, min(len(frames) - 1, int(1.6 * GIF_FPS)), 6)  # the first 1.6 s
+        sheet = Image.fromarray(np.hstack([np.asarray(frames[int(k)]) for k in six]))
         common.write_file(strip, lambda f: sheet.save(f, format="PNG"), kept="")
     return len(frames)
 
@@ -128,31 +126,25 @@ def watch(policy_path, seed=1000, springs=None):
         raise RuntimeError("--gui needs a display (DISPLAY is not set); on a machine without one, "
                            "render a GIF with --gif instead")
     _, env, controller = policy_env(policy_path, springs, render=True)
-    p, start = env.p, [0.0]
+    p = env.p
     p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
 
-    def follow(info):
-        if not p.isConnected():
-            raise KeyboardInterrupt
+    def follow(info):  # a closed window: the next call raises pybullet.error
         p.resetDebugVisualizerCamera(cameraDistance=1.8, cameraYaw=20, cameraPitch=-12,
                                      cameraTargetPosition=[info["pos"][0], 0, max(info["pos"][2], 0.3)])
-        time.sleep(max(0.0, start[0] + env.t * go1_env.POLICY_DT - time.time()))  # real time
-    try:
+        time.sleep(max(0.0, start + env.t * go1_env.POLICY_DT - time.time()))  # real time
+    with contextlib.suppress(KeyboardInterrupt, go1_env.pybullet.error):  # Ctrl-C, or the window was closed
         while True:
-            start[0] = time.time()
+            start = time.time()
             m = go1_env.run_episode(env, controller, seed=seed, on_step=follow)[1]["metrics"]
             print(f"episode seed {seed}: height {m['max_height']:.3f} m, distance {m['distance']:+.3f} m, "
                   f"success {bool(m['success'])}", flush=True)
             seed += 1
-    except (KeyboardInterrupt, go1_env.pybullet.error):  # Ctrl-C, or the window was closed
-        pass
-    finally:
-        env.close()
+    env.close()
 
 
 def run(args):
-    springs = {flag: getattr(args, flag) for flag in go1_env.SPRING_FLAGS}
-    kw = dict(obs_noise=not args.no_noise, randomize=args.randomize, springs=springs)
+    kw = dict(randomize=args.randomize, springs={flag: getattr(args, flag) for flag in go1_env.SPRING_FLAGS})
     if args.episodes <= 0:
         raise ValueError(f"--episodes must be positive, got {args.episodes}")
     if not args.compare and not args.policy:
@@ -176,9 +168,9 @@ def run(args):
             plot_compare(args.plot, labels, means)
         return
     if args.gui:
-        return watch(args.policy, seed=args.seed, springs=springs)
+        return watch(args.policy, seed=args.seed, springs=kw["springs"])
     if args.gif:
-        n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=springs)
+        n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=kw["springs"])
         return print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
     report = evaluate(args.policy, args.episodes, args.seed, **kw)
     s, standing = report["summary"], go1_env.STANDING_Z[report["robot"]]
@@ -188,9 +180,8 @@ def run(args):
           "jumps: flights of 50 ms or more that rise 2 cm (a bounce after the landing counts); success: no fall, "
           "upright at the end, and a counted jump (jump in place, jump forward) or a whole flip (back-flip); "
           "return: the reward of the file's stage; std: the spread over the episodes")
-    print(f"{'metric':15s} {'mean':>10s} {'std':>10s}")
-    for key in SUMMARY_METRICS:
-        print(f"{key:15s} {s[key]['mean']:10.3f} {s[key]['std']:10.3f}")
+    print("\n".join([f"{'metric':15s} {'mean':>10s} {'std':>10s}"]
+                    + [f"{k:15s} {s[k]['mean']:10.3f} {s[k]['std']:10.3f}" for k in SUMMARY_METRICS]))
     if args.json:
         common.write_file(args.json, lambda f: f.write(json.dumps(report).encode()), kept="")
         print(f"wrote {args.json}")
@@ -207,21 +198,17 @@ def main(argv=None):
     parser.add_argument("--episodes", type=int, default=20)
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")
-    parser.add_argument("--no-noise", action="store_true", help="evaluate without observation noise")
     parser.add_argument("--randomize", action="store_true", help="a randomised robot every episode (Table II)")
     parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF instead")
     parser.add_argument("--strip", default="", help="with --gif: also a PNG strip of six snapshots")
-    parser.add_argument("--gui", action="store_true", help="watch the policy live in the PyBullet window "
-                        "(episodes loop until the window is closed or Ctrl-C)")
+    parser.add_argument("--gui", action="store_true", help="live in PyBullet's window, looping until closed or Ctrl-C")
     for flag in go1_env.SPRING_FLAGS:
-        parser.add_argument("--" + flag.replace("_", "-"), type=float, default=None,
-                            help="evaluate on a robot with this spring constant instead of the file's")
+        parser.add_argument("--" + flag.replace("_", "-"), type=float, help="this spring constant, not the file's")
     args = parser.parse_args(argv)
     try:
         run(args)
     except (ValueError, RuntimeError) as e:
-        print(f"evaluate.py: error: {str(e).splitlines()[0]}", file=sys.stderr)
-        sys.exit(2)
+        parser.exit(2, f"evaluate.py: error: {str(e).splitlines()[0]}\n")
 
 
 if __name__ == "__main__":
