@@ -1,26 +1,21 @@
-"""Report: RESULTS.md and figures from a results folder written by run_all.sh.
+"""Report: RESULTS.md and figures from a results folder written by run_all.sh. RESULTS.md: the paper's Table I beside
+the median [min, max] over training seeds, each seed's figures, the springs-over-rigid gain per seed, the targets, the
+randomised robots (Fig. 7), the training budgets; figures/: learning curves, trunk trajectories (Fig. 5) and the
+pronk's limit cycle (Fig. 6).
 
-    python report.py results     # reads results/<motion>/seed<k>/{eval_*.json, *_progress.csv, *_config.json}
-
-RESULTS.md: the paper's Table I beside the median [min, max] over training seeds, each seed's figures, the
-springs-over-rigid gain per seed, the targets, the randomised robots (Fig. 7) and the training budgets; figures/:
-learning curves, trunk trajectories (Fig. 5) and the pronk's limit cycle (Fig. 6).
+    python report.py results     # reads results/<motion>/seed<k>/{eval_*.json, *_progress.csv}
 """
 import argparse
 import csv
 import glob
 import json
-import math
 import os
-import re
 
-import matplotlib
 import numpy as np
+from matplotlib.figure import Figure
 
 import common
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+from evaluate import spread
 
 # paper Table I, ARS+DRL: the means of max height [m] and distance [m]
 PAPER = {("jump_in_place", "springs"): (1.206, 0.069), ("jump_in_place", "rigid"): (1.045, 0.207),
@@ -29,8 +24,7 @@ ORDER = ["jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs",
          "backflip_springs", "backflip_rigid", "jump_in_place_springs_rand", "jump_forward_springs_rand"]
 JUMPS = (("jump_in_place", "max_height"), ("jump_forward", "distance"))  # each jump and the figure it is judged by
 TARGET_SEEDS = (1, 2, 3)  # the targets hold over these training seeds
-SEED_FILES = {"": "eval_{}.json", "rand_": "eval_{}_rand.json", "progress_": "{}_progress.csv",
-              "config_": "{}_config.json"}
+SEED_FILES = {"": "eval_{}.json", "rand_": "eval_{}_rand.json", "progress_": "{}_progress.csv"}
 STAGES = ("stage1", "stage2")
 TABLE_I = {"max_height": "{:.3f}", "distance": "{:.3f}", "landing_force": "{:.0f}", "success": "{:.0%}"}  # its columns
 
@@ -44,16 +38,14 @@ def load(path):
 
 
 def collect(results_dir):
-    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1", "progress_stage1", ...}}}, from each seed
-    folder's SEED_FILES (rand_: on randomised robots)."""
+    """-> {motion: {seed: {"stage1": evaluation or None, "rand_stage1", "progress_stage1", ...}}} (SEED_FILES)."""
     out = {}
-    for d in sorted(glob.glob(os.path.join(results_dir, "*", "seed*"))):
-        m = re.fullmatch(r"seed(\d+)", os.path.basename(d))
-        if m and os.path.isdir(d):
-            entry = {prefix + stage: load(os.path.join(d, name.format(stage)))
-                     for stage in STAGES for prefix, name in SEED_FILES.items()}
-            if any(entry.values()):
-                out.setdefault(os.path.basename(os.path.dirname(d)), {})[int(m.group(1))] = entry
+    for d in sorted(glob.glob(os.path.join(results_dir, "*", "seed*", ""))):  # the seed folders
+        motion, seed = d.split(os.sep)[-3], os.path.basename(d[:-1])[4:]
+        entry = {prefix + stage: load(os.path.join(d, name.format(stage)))
+                 for stage in STAGES for prefix, name in SEED_FILES.items()}
+        if seed.isdecimal() and any(entry.values()):
+            out.setdefault(motion, {})[int(seed)] = entry
     return {name: dict(sorted(seeds.items())) for name, seeds in sorted(
         out.items(), key=lambda kv: ORDER.index(kv[0]) if kv[0] in ORDER else 99)}
 
@@ -61,36 +53,35 @@ def collect(results_dir):
 def pronk_stats(episodes):
     """Means over episodes of the travel per jump and the apex spread of jumps 3+ (None where no episode has them)."""
     travel = [e["distance"] / len(e["jump_distances"]) for e in episodes if e.get("jump_distances")]
-    spread = [float(np.std(e["apex_heights"][2:])) for e in episodes if len(e.get("apex_heights") or []) >= 4]
-    return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex_spread", spread))}
+    apex = [float(np.std(e["apex_heights"][2:])) for e in episodes if len(e.get("apex_heights") or []) >= 4]
+    return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex_spread", apex))}
 
 
 def per_seed(data, name, key, stage="stage2"):
     """-> {seed: mean of `key` over the seed's evaluation episodes of `stage` ("stage2", "rand_stage2", ...)}."""
     out = {}
     for seed, entry in (data.get(name) or {}).items():
-        rep = entry[stage]
-        if rep:  # a seed without the jumps to measure fails the check, it is not missing
+        if rep := entry[stage]:  # a seed without the jumps to measure fails the check, it is not missing
             value = rep["summary"][key]["mean"] if key in rep["summary"] else pronk_stats(rep["episodes"])[key]
-            out[seed] = value if value is not None else math.inf if key == "apex_spread" else 0.0
+            out[seed] = value if value is not None else float("inf") if key == "apex_spread" else 0.0
     return out
 
 
 def acceptance(data):
     """The targets over seeds 1-3: rows (what, target, measured, met); met None where a seed's files are missing."""
-    rows = []
-    metres, rate = (lambda v: f"{v:.3f} m"), (lambda v: f"{v:.0%}")
-    median, worst, largest = (lambda v: float(np.median(v))), min, max
+    rows, metres, rate, median = [], (lambda v: f"{v:.3f} m"), (lambda v: f"{v:.0%}"), (lambda v: float(np.median(v)))
 
-    def check(what, target, values, ok, shown=metres, combine=worst):
-        """values {seed: v}: the row checks combine(values) with ok; unchecked unless seeds 1-3 are there."""
+    def check(what, target, values, limit, shown=metres, combine=min):
+        """values {seed: v}: the row compares combine(values) with limit as the target says (>=, <= or >);
+        unchecked unless seeds 1-3 are there."""
         have = [values[s] for s in TARGET_SEEDS if values.get(s) is not None]
         value = combine(have) if have else None
+        met = value is not None and {">=": value >= limit, "<=": value <= limit, ">": value > limit}[target.split()[0]]
         shown_value = "-" if value is None else shown(value) + ("" if len(have) == 3 else f" ({len(have)} of 3 seeds)")
-        rows.append((what, target, shown_value, None if len(have) < 3 else bool(ok(value))))
+        rows.append((what, target, shown_value, None if len(have) < 3 else met))
 
     def gain(pairs):  # springs over rigid, the ratio of the medians over seeds
-        springs, rigid = (float(np.median([p[i] for p in pairs])) for i in (0, 1))
+        springs, rigid = (median([p[i] for p in pairs]) for i in (0, 1))
         return springs / rigid - 1 if rigid > 0 else None
     for task, key, floors, least in (("jump_in_place", "max_height", (1.15, 1.00), 0.10),
                                      ("jump_forward", "distance", (1.20, 1.00), 0.15)):
@@ -99,67 +90,55 @@ def acceptance(data):
             name = f"{task}_{robot}"
             two, one = per_seed(data, name, key), per_seed(data, name, key, "stage1")
             stage2[robot], what = two, f"{name}, stage 2 {word}"
-            check(f"{what}: median over seeds", f">= {floor:.2f} m", two, lambda v: v >= floor, combine=median)
-            check(f"{what}: worst seed", f">= {0.9 * floor:.3f} m", two, lambda v: v >= 0.9 * floor)
-            check(f"{name}, stage 2 success: worst seed", ">= 90 %", per_seed(data, name, "success"),
-                  lambda v: v >= 0.9, rate)
+            check(f"{what}: median over seeds", f">= {floor:.2f} m", two, floor, combine=median)
+            check(f"{what}: worst seed", f">= {0.9 * floor:.3f} m", two, 0.9 * floor)
+            check(f"{name}, stage 2 success: worst seed", ">= 90 %", per_seed(data, name, "success"), 0.9, rate)
             check(f"{name}: stage 2 beats stage 1 on every seed ({word})", "> 0",
-                  {s: v - one[s] for s, v in two.items() if s in one}, lambda v: v > 0,
-                  lambda v: f"{v:+.3f} m (the smallest gain)")
+                  {s: v - one[s] for s, v in two.items() if s in one}, 0, lambda v: f"{v:+.3f} m (the smallest gain)")
             if task == "jump_in_place":
                 drift = {s: abs(v) for s, v in per_seed(data, name, "distance").items()}
-                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, lambda v: v <= 0.2,
-                      combine=largest)
+                check(f"{name}, stage 2 abs(distance): worst seed", "<= 0.20 m", drift, 0.2, combine=max)
         both = {s: (v, stage2["rigid"][s]) for s, v in stage2["springs"].items() if s in stage2["rigid"]}
-        check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{least:.0%}", both,
-              lambda v: v is not None and v >= least, lambda v: f"{v:+.1%}", gain)
-    for name, key, what, target, ok, shown, combine in (  # stage 2 of the pronk and the back-flip
-            ("pronk", "jumps", "jumps in 6 s: worst", ">= 5", lambda v: v >= 5, lambda v: f"{v:.1f}", worst),
-            ("pronk", "travel", "travel per jump: worst", ">= 0.25 m", lambda v: v >= 0.25, metres, worst),
-            ("pronk", "apex_spread", "apex spread, jumps 3+: worst", "<= 0.03 m", lambda v: v <= 0.03, metres, largest),
-            ("pronk", "success", "success: worst", ">= 90 %", lambda v: v >= 0.9, rate, worst),
-            ("backflip", "success", "flips landed: median", ">= 80 %", lambda v: v >= 0.8, rate, median),
-            ("backflip", "success", "flips landed: worst", ">= 60 %", lambda v: v >= 0.6, rate, worst)):
-        check(f"{name}_springs, stage 2 {what} seed", target, per_seed(data, f"{name}_springs", key), ok, shown,
+        check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{least:.0%}", both, least,
+              lambda v: f"{v:+.1%}", gain)
+    for name, key, what, target, limit, shown, combine in (  # stage 2 of the pronk and the back-flip
+            ("pronk", "jumps", "jumps in 6 s: worst", ">= 5", 5, lambda v: f"{v:.1f}", min),
+            ("pronk", "travel", "travel per jump: worst", ">= 0.25 m", 0.25, metres, min),
+            ("pronk", "apex_spread", "apex spread, jumps 3+: worst", "<= 0.03 m", 0.03, metres, max),
+            ("pronk", "success", "success: worst", ">= 90 %", 0.9, rate, min),
+            ("backflip", "success", "flips landed: median", ">= 80 %", 0.8, rate, median),
+            ("backflip", "success", "flips landed: worst", ">= 60 %", 0.6, rate, min)):
+        check(f"{name}_springs, stage 2 {what} seed", target, per_seed(data, f"{name}_springs", key), limit, shown,
               combine)
     for task, floor in (("jump_in_place", 0.9), ("jump_forward", 0.8)):  # randomised robots, seed 1 only
-        r = per_seed(data, f"{task}_springs_rand", "success", "rand_stage2").get(1)
-        nominal = per_seed(data, f"{task}_springs", "success", "rand_stage2").get(1)
+        r, nominal = (per_seed(data, f"{task}_springs{x}", "success", "rand_stage2").get(1) for x in ("_rand", ""))
         shown = "-" if r is None else f"{r:.0%}" + ("" if nominal is None else f" (ARS+DRL {nominal:.0%})")
         rows.append((f"{task}, seed 1, randomised robots: ARS+DRL-r success", f">= {floor:.0%}, above ARS+DRL",
                      shown, None if None in (r, nominal) else r >= floor and r > nominal))
     return rows
 
 
-def table(caption, header, rows):
-    """A caption and a markdown table: header, the column names joined by " | "; rows, lists of cells."""
-    return ["", caption, "", f"| {header} |", "|---" * (header.count("|") + 1) + "|",
-            *(f"| {' | '.join(map(str, row))} |" for row in rows)]
-
-
-def evaluated(reports):
-    """'N episodes on seeds S-(S+N-1)' where the given evaluations agree on it, as their files record."""
-    runs = {(len(r["episodes"]), r["seed"]) for r in reports if r}
-    if len(runs) != 1:
-        return "episodes (how many, and from which seed, each evaluation file records)"
-    n, first = runs.pop()
-    return f"{n} episodes on seeds {first}-{first + n - 1}"
-
-
 def results_md(data):
-    def spread(values, shown):  # 'median [min, max]' over seeds
-        v = sorted(values)
-        return shown(float(np.median(v))) + (f" [{shown(v[0])}, {shown(v[-1])}]" if len(v) > 1 else "")
+    """RESULTS.md's tables."""
+    def table(caption, header, rows):
+        """A caption and a markdown table: header, the column names joined by " | "; rows, lists of cells."""
+        return ["", caption, "", f"| {header} |", "|---" * (header.count("|") + 1) + "|",
+                *(f"| {' | '.join(map(str, row))} |" for row in rows)]
 
+    def evaluated(reports):
+        """'N episodes on seeds S-(S+N-1)' where the given evaluations agree on it, as their files record."""
+        runs = {(len(r["episodes"]), r["seed"]) for r in reports if r}
+        if len(runs) != 1:
+            return "episodes (how many, and from which seed, each evaluation file records)"
+        n, first = runs.pop()
+        return f"{n} episodes on seeds {first}-{first + n - 1}"
     motions, each, budget, gains, rand, rand_reps = [], [], [], [], [], []  # the tables' rows
     for name, seeds in data.items():
         for stage in STAGES:
-            reps = [e[stage] for e in seeds.values() if e[stage]]
-            if reps:
-                cols = [spread([r["summary"][k]["mean"] for r in reps], f.format) for k, f in TABLE_I.items()]
-                paper = PAPER.get((reps[0]["task"], reps[0]["robot"]))
-                cols += [f"{v:.3f}" for v in paper] if paper else ["-", "-"]
-                motions.append([name, stage[-1], len(reps), *cols])
+            if reps := [e[stage] for e in seeds.values() if e[stage]]:
+                paper = [f"{v:.3f}" for v in PAPER.get((reps[0]["task"], reps[0]["robot"]), ())] or ["-", "-"]
+                motions.append([name, stage[-1], len(reps), *(spread([r["summary"][k]["mean"] for r in reps], f.format)
+                                                               for k, f in TABLE_I.items()), *paper])
         for seed, entry in seeds.items():
             for stage in [stage for stage in STAGES if entry[stage]]:  # the stages evaluated
                 s, p = entry[stage]["summary"], pronk_stats(entry[stage]["episodes"])
@@ -177,12 +156,10 @@ def results_md(data):
                    f"{s[seed] / r[seed] - 1:+.1%}" if r[seed] > 0 else "-"] for seed in sorted(set(s) & set(r))]
         for label, suffix, stage in (("ARS", "", "rand_stage1"), ("ARS+DRL", "", "rand_stage2"),  # Fig. 7, seed 1
                                      ("ARS-r", "_rand", "rand_stage1"), ("ARS+DRL-r", "_rand", "rand_stage2")):
-            rep = ((data.get(f"{task}_springs{suffix}") or {}).get(1) or {}).get(stage)
-            if rep:
-                m = rep["summary"]
+            if rep := ((data.get(f"{task}_springs{suffix}") or {}).get(1) or {}).get(stage):
                 rand_reps.append(rep)
-                rand.append([task, label, f"{m['success']['mean']:.0%}", f"{m['max_height']['mean']:.3f}",
-                             f"{m['distance']['mean']:.3f}"])
+                rand.append([task, label, *(TABLE_I[k].format(rep["summary"][k]["mean"])
+                                            for k in ("success", "max_height", "distance"))])
     nominal = evaluated([e[k] for seeds in data.values() for e in seeds.values() for k in STAGES])
     lines = ["# Results", *table(
         f"Measured by `evaluate.py` on the policy files in this folder, with observation noise: {nominal}, seeds "
@@ -208,48 +185,39 @@ def results_md(data):
     return "\n".join(lines) + "\n"
 
 
-def plot_figures(data, fig_dir):
-    """Learning curves, the trunk trajectories of Fig. 5 and the pronk's limit cycle of Fig. 6 -> the paths written."""
-    paths = []
-
-    def save(fig, name):
-        paths.append(os.path.join(fig_dir, name))
-        fig.savefig(paths[-1], dpi=90, bbox_inches="tight")
-        plt.close(fig)
+def figures(data):
+    """Learning curves, the trunk trajectories of Fig. 5 and the pronk's limit cycle of Fig. 6 -> (name, figure)."""
     for name, seeds in data.items():  # learning curves: each stage's return over environment steps, a line per seed
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.2))
-        for ax, stage, title, ylabel in zip(axes, STAGES, (f"{name}: stage 1 (ARS, mean of perturbations)",
-                                                           "stage 2 (PPO)"), ("sparse return", "episode return")):
+        fig, titles = Figure(figsize=(9, 3.2)), (f"{name}: stage 1 (ARS, mean of perturbations)", "stage 2 (PPO)")
+        for ax, stage, title, ylabel in zip(fig.subplots(1, 2), STAGES, titles, ("sparse return", "episode return")):
             for seed, entry in seeds.items():
                 rows = [r for r in entry["progress_" + stage] if r.get("mean_return")]
                 ax.plot([float(r["env_steps"]) / 1e6 for r in rows], [float(r["mean_return"]) for r in rows],
                         label=f"seed {seed}")
             ax.set(title=title, xlabel="env steps [M]", ylabel=ylabel)
             ax.legend(fontsize=7)
-        save(fig, f"learning_{name}.png")
+        yield f"learning_{name}.png", fig
     first = {name: seeds[min(seeds)] for name, seeds in data.items() if seeds}  # each motion's first seed
     for task, _ in JUMPS:  # Fig. 5: the trunk's path in the x-z plane
         curves = [(robot, color, stage, style) for robot, color in (("springs", "tab:orange"), ("rigid", "tab:blue"))
                   for stage, style in zip(STAGES, ("--", "-")) if first.get(f"{task}_{robot}", {}).get(stage)]
         if curves:  # either robot has an evaluation of this task
-            fig, ax = plt.subplots(figsize=(6, 3.2))
+            ax = Figure(figsize=(6, 3.2)).subplots()
             for robot, color, stage, style in curves:
                 traj = np.array(first[f"{task}_{robot}"][stage]["episodes"][0]["trajectory"])
                 ax.plot(traj[:, 1], traj[:, 2], style, color=color, label=f"{robot}, stage {stage[-1]}")
             ax.set(title=f"{task}: trunk trajectory (first seed, first episode)", xlabel="x [m]", ylabel="z [m]")
             ax.legend(fontsize=7)
-            save(fig, f"trajectory_{task}.png")
-    pronk = first.get("pronk_springs", {})
-    rep = pronk.get("stage2") or pronk.get("stage1")
+            yield f"trajectory_{task}.png", ax.figure
+    rep = first.get("pronk_springs", {}).get("stage2") or first.get("pronk_springs", {}).get("stage1")
     if rep:  # Fig. 6: trunk height and pitch against their rates, one colour per second, converging
-        traj = np.array(rep["episodes"][0]["trajectory"])
-        fig, axes = plt.subplots(1, 2, figsize=(9, 3.4))
+        traj, fig = np.array(rep["episodes"][0]["trajectory"]), Figure(figsize=(9, 3.4))
+        axes = fig.subplots(1, 2)
         for ax, y, label in zip(axes, (traj[:, 2], traj[:, 3]), ("height z [m]", "pitch [rad]")):
             sc = ax.scatter(y, np.gradient(y, traj[:, 0]), c=traj[:, 0], s=3, cmap="viridis")
             ax.set(xlabel=label, ylabel="rate", title=f"pronk, stage {rep['stage']}, first seed: {label.split()[0]}")
         fig.colorbar(sc, ax=axes, label="t [s]")
-        save(fig, "pronk_limit_cycle.png")
-    return paths
+        yield "pronk_limit_cycle.png", fig
 
 
 def main(argv=None):
@@ -269,13 +237,14 @@ def main(argv=None):
         parser.exit(2, f"report.py: error: {args.results_dir} has no results (*/seed*/eval_stage*.json)\n")
     fig_dir = os.path.join(args.results_dir, "figures")
     os.makedirs(fig_dir, exist_ok=True)
-    figs = plot_figures(data, fig_dir)
-    figs += sorted(glob.glob(os.path.join(fig_dir, "*.gif"))) + sorted(glob.glob(os.path.join(fig_dir, "*_strip.png")))
-    md = results_md(data) + "\n## Figures\n\n" + "\n".join(f"![{os.path.basename(p)}](figures/{os.path.basename(p)})"
-                                                           for p in figs) + "\n"
+    figs = dict(figures(data))  # name: figure
+    for name, fig in figs.items():  # each written whole or not at all
+        common.write_file(os.path.join(fig_dir, name), lambda f: fig.savefig(f, dpi=90, bbox_inches="tight"), kept="")
+    names = [*figs] + sorted(glob.glob("*.gif", root_dir=fig_dir)) + sorted(glob.glob("*_strip.png", root_dir=fig_dir))
+    md = results_md(data) + "\n## Figures\n\n" + "\n".join(f"![{n}](figures/{n})" for n in names) + "\n"
     common.write_file(os.path.join(args.results_dir, "RESULTS.md"), lambda f: f.write(md.encode()), kept="")
     print(next(block for block in md.split("\n\n") if block.startswith("| motion | stage |")))  # the side-by-side table
-    print(f"wrote {args.results_dir}/RESULTS.md and {len(figs)} figures")
+    print(f"wrote {args.results_dir}/RESULTS.md and {len(names)} figures")
 
 
 if __name__ == "__main__":
