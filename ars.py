@@ -54,7 +54,7 @@ RECIPES = {
 }
 DEFAULTS = common.RUN | dict(eval_episodes=2)  # episodes of the policy itself per iteration (logged only)
 FLAGS = tuple(common.RUN)  # the run's settings are flags; the recipe's and eval_episodes are set with --set
-config = functools.partial(common.settings, DEFAULTS, RECIPES)  # a run's settings, e.g. config(task="pronk", seed=2)
+config = functools.partial(common.settings, DEFAULTS, RECIPES, FLAGS)  # e.g. config(task="pronk", seed=2)
 
 
 def shapes(hidden):
@@ -127,8 +127,8 @@ def rollout(env, job, switches=None):
             return {"return": total, "steps": steps, "obs_sum": s_sum, "obs_sq": s_sq, "metrics": info["metrics"]}
 
 
-def make_env(cfg, index, reward_c=None):
-    """The training world on the config's rewards; each episode is reset with its own seed: index seeds nothing."""
+def make_env(cfg, reward_c=None):
+    """The training world on the config's rewards; each episode is reset with its own seed."""
     return Go1Env(cfg.task, springs=cfg.robot == "springs", obs_noise=cfg.obs_noise, randomize=cfg.randomize,
                   spring_params=go1_env.robot_springs(cfg.robot, vars(cfg)), reward_c=reward_c)
 
@@ -219,16 +219,15 @@ def train(cfg):
         env_steps, wall_offset, best_score = int(ck["env_steps"]), float(ck["wall_time"]), float(ck["best_score"])
         best_at = tuple(int(v) for v in ck["best_at"])
         print(f"resuming {run_dir} at {env_steps} env steps", flush=True)
-    common.trim_progress(path("progress.csv"), PROGRESS_FIELDS, "env_steps", env_steps)
+    rows = common.read_progress(path("progress.csv"), "env_steps", env_steps)
     print(f"columns: R = sparse return of the perturbed policies (mean, max); eval = the policy itself on "
           f"{cfg.eval_episodes} noisy episodes: height = highest trunk height (standing: "
           f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success; select = the score on "
           f"{cfg.select_episodes} fixed episodes, the best kept", flush=True)
     work = functools.partial(rollout, switches=go1_env.stage1_switches(vars(cfg)))
     make = functools.partial(make_env, cfg, reward_c=config["rewards"])
-    pool = common.WorkerPool(cfg.workers, make, work)
     t_start = time.time() - wall_offset
-    try:
+    with common.WorkerPool(cfg.workers, make, work) as pool:
         while env_steps < cfg.max_env_steps:
             # the search to step: the first unfinished restart, then the best-scored one
             c = next((c for c, s in enumerate(searches) if s.steps < restart_budget),
@@ -257,7 +256,8 @@ def train(cfg):
                     best_score, best_at = row["select_return"], (c, search.iteration)
                     go1_env.save_policy(path("policy.npz"), params, 1, cfg.task, cfg.robot, config | {
                         "selected_search": c, "selected_iteration": search.iteration, "selected_score": best_score})
-            common.append_row(path("progress.csv"), PROGRESS_FIELDS, row)
+            rows.append(row)
+            common.write_progress(path("progress.csv"), PROGRESS_FIELDS, rows)
             arrays = {k: v for i, s in enumerate(searches) for k, v in s.state(i).items()}
             wall = row["wall_time"]
             common.write_file(path("checkpoint.npz"), lambda f: np.savez(
@@ -270,8 +270,6 @@ def train(cfg):
                    if "select_return" in row else "")
             print(f"search {c} it {search.iteration:4d} | steps {env_steps:9d} | R mean {row['mean_return']:.3f} "
                   f"max {row['max_return']:.3f}{ev}{sel} | {wall / 60:5.1f} min, ETA {eta / 60:5.1f} min", flush=True)
-    finally:
-        pool.close()
     print(f"done: {run_dir}/policy.npz (search {best_at[0]}, iteration {best_at[1]}, score {best_score:.3f})",
           flush=True)
     return run_dir

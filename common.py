@@ -4,16 +4,12 @@ import argparse
 import contextlib
 import csv
 import errno
-import io
 import itertools
 import json
-import multiprocessing as mp
 import os
 import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
-from concurrent.futures.process import BrokenProcessPool
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -21,23 +17,12 @@ import numpy as np
 RUN = dict(task="jump_in_place", robot="springs", seed=1, obs_noise=True, randomize=False, k_hip=None, k_thigh=None,
            k_calf=None, spring_damping=None, workers=0, out="runs", run_dir="", resume=False, overwrite=False)
 HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run; run_dir may change on --resume
-HELP = dict(run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>_seed<seed>)", robot="springs | rigid",
-            seed="seeds every episode, direction and weight of the run", randomize="domain randomisation (Table II)",
-            obs_noise="white observation noise (Sec. III-A)", k_hip="[N m/rad] spring stiffness (springs robot; "
-            "default: springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]", spring_damping="[N m s/rad] c of every "
-            "active spring", workers="rollout processes (0: one per core)", out="parent of the default run folder",
-            resume="continue the run folder's run (the same settings)", overwrite="replace the run folder's files")
-
-
-def settings(defaults, recipes, **given):
-    """A run's settings: `defaults`, then the task's entry of `recipes`, then `given`."""
-    task = given.get("task", defaults["task"])
-    if task not in recipes:
-        raise ValueError(f"unknown task {task!r}; choose one of {', '.join(recipes)}")
-    s = defaults | recipes[task]
-    if unknown := sorted(set(given) - set(s)):
-        raise ValueError(f"unknown setting {unknown[0]!r}; the settings are {', '.join(s)}")
-    return SimpleNamespace(**(s | given))
+HELP = dict(robot="springs | rigid", seed="seeds every episode, direction and weight of the run",
+            obs_noise="white observation noise (Sec. III-A)", randomize="domain randomisation (Table II)",
+            k_hip="[N m/rad] (springs robot; default: springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]",
+            spring_damping="[N m s/rad] c of every active spring", workers="rollout processes (0: one per core)",
+            out="parent of the default run folder", run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>"
+            "_seed<seed>)", resume="continue the run (the same settings)", overwrite="replace the run folder's files")
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -49,24 +34,22 @@ class OneLineParser(argparse.ArgumentParser):
 
 def set_value(key, text, kind):
     """--set's KEY=VALUE text as the setting's type, or a one-line error."""
-    if kind is bool:
-        if text.lower() in ("true", "false", "1", "0"):
-            return text.lower() in ("true", "1")
-        raise ValueError(f"--set {key} takes true or false, not {text!r}")
     with contextlib.suppress(ValueError, OverflowError):  # not a number, or int("inf")
-        if kind is float or float(text) == int(float(text)):
+        if kind is bool and text.lower() in ("true", "false", "1", "0"):
+            return text.lower() in ("true", "1")
+        if kind is not bool and (kind is float or float(text) == int(float(text))):
             return kind(float(text))
-    raise ValueError(f"--set {key} takes {'a whole number' if kind is int else 'a number'}, not {text!r}")
+    words = {bool: "true or false", int: "a whole number", float: "a number"}
+    raise ValueError(f"--set {key} takes {words[kind]}, not {text!r}")
 
 
-def parse_args(argv, description, defaults, recipes, flags, help_=None):
-    """The names in `flags` are flags; --set KEY=VALUE,... changes any other setting (the recipe's)."""
-    keys = [k for k in defaults | recipes[next(iter(recipes))] if k not in flags]
-    values = {k: {t: str((defaults | r)[k]) for t, r in recipes.items()} for k in keys}
-    epilog = "settings for --set (the recipe's values): " + "; ".join(
-        f"{k}={', '.join(set(v.values()) if len(set(v.values())) == 1 else (f'{t} {x}' for t, x in v.items()))}"
-        for k, v in values.items())
-    parser = OneLineParser(description=description, epilog=epilog)
+def settings(defaults, recipes, flags, argv=(), description="", help_=None, **given):
+    """A run's settings: `defaults`, then the task's entry of `recipes`, then the command line argv (the names in
+    `flags` are flags; --set KEY=VALUE,... changes any other setting), then `given`."""
+    first = defaults | recipes[defaults["task"]]
+    keys = ", ".join(k for k in first if k not in flags)
+    parser = OneLineParser(description=description, epilog=f"settings for --set: {keys} (RECIPES in the script "
+                           "has each task's values)")
     for name in flags:
         value, text = defaults[name], (HELP | dict(task=" | ".join(recipes)) | (help_ or {})).get(name, "")
         text += f" (default: {value})" if value not in (None, "") else ""
@@ -75,17 +58,17 @@ def parse_args(argv, description, defaults, recipes, flags, help_=None):
         parser.add_argument("--" + name.replace("_", "-"), default=value, help=text, **kind)
     parser.add_argument("--set", default="", metavar="KEY=VALUE,...",
                         help="change settings of the task's recipe for this run (config.json records them)")
-    args = vars(parser.parse_args(argv))
-    base = vars(settings(defaults, recipes, task=args["task"]))
+    args = vars(parser.parse_args(argv)) | given
     for item in filter(None, args.pop("set").split(",")):
         key, _, text = (s.strip() for s in item.partition("="))
         if key in flags:
             raise ValueError(f"--set {key}: {key} is a flag of its own, --{key.replace('_', '-')}")
-        if key not in base or not text:
-            raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({', '.join(sorted(keys))}), "
-                             f"not {item!r}")
-        args[key] = set_value(key, text, type(base[key]))
-    return settings(defaults, recipes, **args)
+        if key not in first or not text:
+            raise ValueError(f"--set takes KEY=VALUE with KEY a recipe setting ({keys}), not {item!r}")
+        args[key] = set_value(key, text, type(first[key]))  # every task's recipe has the same types
+    if args["task"] not in recipes:
+        raise ValueError(f"unknown task {args['task']!r}; choose one of {', '.join(recipes)}")
+    return argparse.Namespace(**(defaults | recipes[args["task"]] | args))
 
 
 def check_settings(cfg, positive, not_negative, rules=()):
@@ -100,11 +83,11 @@ def check_settings(cfg, positive, not_negative, rules=()):
 
 
 def main(script, train, argv, description, defaults, recipes, flags, help_=None):
-    """train(the command line's settings), SIGTERM as Ctrl-C (train's `finally` closes the pool), one line per error."""
+    """train(the command line's settings), SIGTERM as Ctrl-C (train's `with` closes the pool), one line per error."""
     signal.signal(signal.SIGTERM, signal.default_int_handler)  # raises KeyboardInterrupt
     try:
-        train(parse_args(argv, description, defaults, recipes, flags, help_))
-    except (ValueError, RuntimeError) as e:
+        train(settings(defaults, recipes, flags, argv, description, help_))
+    except (ValueError, RuntimeError, OSError) as e:  # OSError: a file it cannot read or write
         print(f"{script}: error: {str(e).splitlines()[0]}", file=sys.stderr)
         sys.exit(2)
     except KeyboardInterrupt:
@@ -123,54 +106,35 @@ def train_seed(seed, role, *index):
 
 
 # --- files that survive a kill and a full disk ----------------------------------------------------
-KEPT = "the last checkpoint is intact"  # what a learner's full-disk error adds
-
-
-def write_error(e, path, kept=KEPT):
-    if e.errno == errno.ENOSPC:
-        return RuntimeError(f"no space left on device while writing {path}" + (f"; {kept}" if kept else ""))
-    return RuntimeError(f"cannot write {path}: {e.strerror}")
-
-
-def write_file(path, write, kept=KEPT):
-    """write(f) into path + '.tmp', then rename: a kill leaves the old file or the new one; a failure
-    removes the temporary file and becomes one line that names the file."""
+def write_file(path, write, kept="the last checkpoint is intact"):  # kept: what a full-disk error adds
+    """write(f) into path + '.tmp', then rename: a kill leaves the old file or the new one; an error is one line."""
     try:
         with open(path + ".tmp", "wb") as f:
             write(f)
         os.replace(path + ".tmp", path)
-    except BaseException as e:  # a full disk, or a Ctrl-C half way: no temporary file stays behind
+    except OSError as e:
+        raise RuntimeError(f"no space left on device while writing {path}" + (f"; {kept}" if kept else "")
+                           if e.errno == errno.ENOSPC else f"cannot write {path}: {e.strerror}") from None
+    finally:  # after a full disk, or a Ctrl-C half way, no temporary file stays behind
         with contextlib.suppress(OSError):
             os.remove(path + ".tmp")
-        if isinstance(e, OSError):
-            raise write_error(e, path, kept) from None
-        raise
 
 
-def write_json(path, obj, kept=KEPT):
+def write_json(path, obj, kept=""):
     write_file(path, lambda f: f.write(json.dumps(obj, indent=1).encode()), kept)
 
 
-def append_row(path, names, row):
-    try:
-        with open(path, "a", newline="") as f:
-            csv.DictWriter(f, names).writerow(row)
-    except OSError as e:
-        raise write_error(e, path) from None
+def read_progress(path, key, last):
+    """progress.csv's rows up to the checkpoint's `last` (a kill can leave one past it)."""
+    with contextlib.suppress(FileNotFoundError), open(path) as f:
+        return [r for r in csv.DictReader(f) if int(r[key]) <= last]
+    return []
 
 
-def trim_progress(path, names, key, last):
-    """Keep the whole rows up to `last` (a kill can leave rows past the checkpoint, or half a row)."""
-    rows = []
-    if os.path.isfile(path):
-        with open(path) as f:
-            rows = [r for r in csv.DictReader(f)
-                    if r.get(key, "").isdigit() and None not in r.values() and int(r[key]) <= last]
-    out = io.StringIO()
-    writer = csv.DictWriter(out, names)
-    writer.writeheader()
-    writer.writerows(rows)
-    write_file(path, lambda f: f.write(out.getvalue().encode()))
+def write_progress(path, names, rows):
+    """progress.csv, the whole table in one safe write: a kill leaves the old table or the new one."""
+    lines = [",".join(names)] + [",".join(str(row.get(k, "")) for k in names) for row in rows]
+    write_file(path, lambda f: f.write("".join(line + "\n" for line in lines).encode()))
 
 
 def check_output(path):
@@ -186,86 +150,64 @@ def check_output(path):
 
 def start_run(cfg, stage, checkpoint, **extra):
     """The run folder (--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>; out is made if its parent exists)
-    ready for cfg's run -> (folder, the config it records: cfg but HOW_STARTED, then extra; True if there is a
-    checkpoint to resume). --resume continues the run (from the start without a checkpoint) under the same settings;
-    else an existing run is refused unless --overwrite, which replaces this script's files and nothing else."""
+    ready -> (folder, the config it records: cfg but HOW_STARTED, then extra; True if a checkpoint is resumed).
+    --resume continues the run under its settings (from the start if it has no checkpoint yet); else an existing
+    run is refused unless --overwrite, which replaces this script's files and nothing else."""
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
     config = {k: v for k, v in vars(cfg).items() if k not in HOW_STARTED} | dict(run_dir=run_dir, stage=stage) | extra
-    if not cfg.run_dir and not os.path.isdir(cfg.out):
-        check_output(cfg.out)
-        os.makedirs(cfg.out)
-    if os.path.exists(run_dir) and not os.path.isdir(run_dir):
+    if os.path.isfile(run_dir):
         raise ValueError(f"run folder {run_dir} is a file")
-    if not os.path.isdir(run_dir):
-        check_output(run_dir)
-    saved_path = os.path.join(run_dir, "config.json")
-    if started := cfg.resume and os.path.isfile(saved_path):
-        with open(saved_path) as f:
+    if resuming := cfg.resume and os.path.isfile(os.path.join(run_dir, checkpoint)):
+        with open(os.path.join(run_dir, "config.json")) as f:
             saved = json.load(f)
         for key, value in config.items():
             if key != "run_dir" and saved.get(key) != value:
                 raise ValueError(f"--resume: the run in {run_dir} has {key}={saved.get(key)!r}, not {value!r}")
     elif not cfg.resume and os.path.isdir(run_dir) and os.listdir(run_dir) and not cfg.overwrite:
         raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
-    try:
-        os.makedirs(run_dir, exist_ok=True)
-        if not started:
-            for name in ("config.json", "progress.csv", checkpoint, "policy.npz"):
-                with contextlib.suppress(FileNotFoundError):
-                    os.remove(os.path.join(run_dir, name))
-            write_json(saved_path, config, kept="")
-    except OSError as e:
-        raise write_error(e, run_dir, kept="") from None
-    has_checkpoint = cfg.resume and os.path.isfile(os.path.join(run_dir, checkpoint))
-    if cfg.resume and not has_checkpoint:
-        print(f"{run_dir} has no checkpoint yet: starting from the beginning", flush=True)
-    return run_dir, config, has_checkpoint
+    if not os.path.isdir(run_dir):  # made with out where out is missing
+        check_output(cfg.out if not (cfg.run_dir or os.path.isdir(cfg.out)) else run_dir)
+        os.makedirs(run_dir)
+    if not resuming:  # an OSError here (a read-only run folder) is main()'s one line
+        if cfg.resume:
+            print(f"{run_dir} has no checkpoint yet: starting from the beginning", flush=True)
+        for name in ("config.json", "progress.csv", checkpoint, "policy.npz"):
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(os.path.join(run_dir, name))
+        write_json(os.path.join(run_dir, "config.json"), config)
+    return run_dir, config, resuming
 
 
 # --- the worker pool ------------------------------------------------------------------------------
-_world = {}  # in a worker process: its world ("env") and the work function
-
-
-def _start(make_env, work, counter):
+def _start(make_env, work):  # in each worker process: its world and the work function
+    global _env, _work
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the main process, which closes the pool
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    with counter.get_lock():
-        index, counter.value = counter.value, counter.value + 1
-    _world.update(env=make_env(index), work=work)
+    _env, _work = make_env(), work
 
 
 def _job(job):
-    return _world["work"](_world["env"], job)
+    try:
+        return _work(_env, job)
+    except Exception as e:  # the worker's own error: one line in the main process
+        raise RuntimeError(f"a worker failed: {type(e).__name__}: {e}") from None
 
 
-class WorkerPool:
-    """n processes (0: one per core), each with its own world make_env(index); a job is answered with
-    work(env, job). run() keeps n jobs in flight and returns the results in job order, so a run gives the
-    same results for any number of workers. A worker that raises or dies stops the run with its error."""
+class WorkerPool(ProcessPoolExecutor):
+    """n processes (0: one per core), each with its own world make_env(), answering a job with work(env, job), in
+    job order: a run is the same for any number of workers. A with block closes the pool."""
 
     def __init__(self, n, make_env, work):
-        ctx = mp.get_context("fork" if sys.platform.startswith("linux") else "spawn")
         self.n = n or os.cpu_count() or 1
-        self.pool = ProcessPoolExecutor(self.n, ctx, _start, (make_env, work, ctx.Value("i", 0)))
+        super().__init__(self.n, initializer=_start, initargs=(make_env, work))
 
     def run(self, jobs, enough=None):
-        """jobs: an iterable (endless if enough is given). enough(results) -> True stops handing out jobs;
-        the shortest prefix of results for which it holds is returned (the jobs handed out past it dropped)."""
+        """n jobs in flight (an endless iterable if enough is given): the results, or the shortest prefix of them
+        for which enough(results) holds. A worker that raises or dies (BrokenProcessPool) stops the run."""
         jobs, results, flying = iter(jobs), [], []
-        try:
-            while not (enough and results and enough(results)):
-                flying += [self.pool.submit(_job, job) for job in itertools.islice(jobs, self.n - len(flying))]
-                if not flying:
-                    break
-                error = flying[0].exception()  # waits for the oldest job
-                if error is not None and not isinstance(error, BrokenProcessPool):  # raised in the worker
-                    raise RuntimeError(f"a worker failed: {type(error).__name__}: {error}")
-                results.append(flying.pop(0).result())
-        except BrokenProcessPool:
-            raise RuntimeError("a worker died; the run stops") from None
-        for f in flying:
-            f.cancel()
-        return results
-
-    def close(self):
-        self.pool.shutdown(cancel_futures=True)
+        while not (enough and results and enough(results)):
+            flying += [self.submit(_job, job) for job in itertools.islice(jobs, self.n - len(flying))]
+            if not flying:
+                break
+            results.append(flying.pop(0).result())  # the oldest job's
+        return results  # the jobs still in flight run on; their results are dropped

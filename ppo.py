@@ -1,11 +1,11 @@
 """Stage 2: PPO refines the stage-1 jump (paper Sec. II-B-2; its reward: Sec. III-D-2b).
 
 One network, two phases:
-  1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller
-     (policy + 3 Hz filter + behaviour selector) does in the same state, in DAgger rounds (round 1 driven by
-     stage 1, the rest by the network), with DART action noise where the recipe has it (bc_noise). The paper
-     warm-starts with PPO on an imitation reward (Sec. II-B-2); here that never left the standing pose, and
-     after the cloning it cost height.
+  1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller (policy
+     + 3 Hz filter + behaviour selector) does in the same state, in DAgger rounds (round 1 driven by stage 1, the
+     rest by the network), with DART action noise where the recipe has it (bc_noise). The paper warm-starts with
+     PPO on an imitation reward (Sec. II-B-2); here that never left the standing pose, and after the cloning it
+     cost height.
   2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV.
 The network sees the flight flag b (16-D observation) and acts alone: no selector, no filter.
 
@@ -15,14 +15,14 @@ PPO (Schulman et al. 2017) trains the policy of Eq. (2), a network NN(s), per up
                                                         the time limit bootstraps with V(s_T)
     for epochs, for minibatches:  L = -min(rho A, clip(rho, 1 - eps, 1 + eps) A) + vf_coef (V - R)^2
                                   rho = pi(a|s) / pi_old(a|s)
-Every select_every updates the mean policy is scored on fixed episodes; policy.npz keeps the best
-one, and fine-tuning stops after `patience` scorings without a better score.
+Every select_every updates the mean policy is scored on fixed episodes; policy.npz keeps the best one, and
+fine-tuning stops after `patience` scorings without a better score.
 
     python ppo.py --task jump_in_place --robot springs --init results/jump_in_place_springs/seed1/stage1.npz
 
-Run folder (default runs/<task>_<robot>_stage2_seed<seed>): config.json, progress.csv, checkpoint.pt
-(--resume continues the run exactly) and policy.npz (what evaluate.py loads). Every episode is seeded
-from (seed, update, index), so a run is the same for any number of workers.
+Run folder (default runs/<task>_<robot>_stage2_seed<seed>): config.json, progress.csv, checkpoint.pt (--resume
+continues the run exactly) and policy.npz (what evaluate.py loads). Every episode is seeded from (seed, update,
+index), so a run is the same for any number of workers.
 """
 import copy
 import functools
@@ -39,23 +39,22 @@ import torch.nn as nn
 import common
 import go1_env
 import rewards
-from go1_env import ACT_DIM, OBS_DIM_FLIGHT, Go1Env, NetworkController, Stage1Controller, mlp_forward
-from springs import SpringParams
+from go1_env import ACT_DIM, OBS_DIM_FLIGHT, Go1Env, Stage1Controller, mlp_forward
 
 torch.set_num_threads(1)
 
 
 # --- the recipe: one entry per task, the same for both robots and every seed --------------------
-# Not in the paper: behaviour cloning as the warm start, a small exploration std, the best-scored network kept,
-# the early stop, and the normaliser frozen after the cloning (moved by 50 k steps of the clone's own rollouts,
-# it took the back-flip clone from 60 % to 10 % flips). h_until_landing: r_h pays nothing after the
-# first landing (else the rigid jump in place learned a second jump that crashed 80 % of the time).
+# Not in the paper: behaviour cloning as the warm start, a small exploration std, the best-scored network kept, the
+# early stop, and the normaliser frozen after the cloning (moved by 50 k steps of the clone's own rollouts, it took
+# the back-flip clone from 60 % to 10 % flips). h_until_landing: r_h pays nothing after the first landing (else
+# the rigid jump in place learned a second jump that crashed 80 % of the time).
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
             critic_privileged=False, h_until_landing=True)
-# Stage 1's jump forward, pronk and flip fail under the cloning's action noise (0.05: jump forward springs
-# seed 2 from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip at 0.01: 61 %), and their clones
-# learned the failures: cloned without noise, the best-scored round kept.
+# Stage 1's jump forward, pronk and flip fail under the cloning's action noise (0.05: jump forward springs seed 2
+# from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip at 0.01: 61 %), and their clones learned the
+# failures: cloned without noise, the best-scored round kept.
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
@@ -82,33 +81,24 @@ PPO = dict(minibatch=128, epochs=10, gamma=0.999, gae_lambda=0.95, clip=0.1, vf_
 DEFAULTS = common.RUN | dict(init="") | PPO
 HELP = dict(init="the stage-1 policy file to start from (required)")
 FLAGS = ("task", "robot", "init", *(k for k in common.RUN if k not in ("task", "robot")))  # the rest: --set
-config = functools.partial(common.settings, DEFAULTS, RECIPES)  # a run's settings, e.g. config(task="pronk", init=...)
+config = functools.partial(common.settings, DEFAULTS, RECIPES, FLAGS)  # e.g. config(task="pronk", init=...)
 
 
 # --- networks (Sec. IV-A: [64, 64] tanh for both) ------------------------------------------------
-def mlp(n_in, n_out):
-    return nn.Sequential(nn.Linear(n_in, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, n_out))
-
-
 class ActorCritic(nn.Module):
     """Eq. (2)'s policy: a Gaussian around NN(s) with a state-independent log std; and a value network."""
 
-    def __init__(self, obs_dim=OBS_DIM_FLIGHT, act_dim=ACT_DIM, log_std_init=-1.0, critic_extra=0):
+    def __init__(self, log_std_init=-1.0, critic_extra=0):
+        def mlp(n_in, n_out):
+            return nn.Sequential(nn.Linear(n_in, 64), nn.Tanh(), nn.Linear(64, 64), nn.Tanh(), nn.Linear(64, n_out))
         super().__init__()
-        self.actor = mlp(obs_dim, act_dim)
-        self.critic = mlp(obs_dim + critic_extra, 1)
-        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std_init)))
+        self.actor = mlp(OBS_DIM_FLIGHT, ACT_DIM)
+        self.critic = mlp(OBS_DIM_FLIGHT + critic_extra, 1)
+        self.log_std = nn.Parameter(torch.full((ACT_DIM,), float(log_std_init)))
         with torch.no_grad():  # small last layers: start near a = 0 and V = 0
             self.actor[-1].weight.mul_(0.01)
             self.actor[-1].bias.zero_()
             self.critic[-1].weight.mul_(0.1)
-
-    def dist(self, obs):
-        # validate_args=False: a non-finite std is caught by the learner's own check, with its message
-        return torch.distributions.Normal(self.actor(obs), self.log_std.exp(), validate_args=False)
-
-    def value(self, obs):
-        return self.critic(obs).squeeze(-1)
 
 
 def numpy_weights(net):
@@ -124,14 +114,13 @@ def save_policy(path, model, norm, task, robot, config):
 
 
 class RunningNorm:
-    """Observation normaliser: running mean / variance merged batch by batch; clipped output."""
+    """Observation normaliser: running mean / variance merged batch by batch; output clipped at 10 std."""
 
-    def __init__(self, dim, clip=10.0):
-        self.n, self.mean, self.m2, self.clip = 0, np.zeros(dim), np.zeros(dim), clip
+    def __init__(self, dim):
+        self.n, self.mean, self.m2 = 0, np.zeros(dim), np.zeros(dim)
 
-    def update(self, x):  # Chan et al.'s merge of a (non-empty) batch's mean and squared deviations
-        x, n = np.asarray(x, dtype=float), self.n + len(x)
-        b_mean = x.mean(0)
+    def update(self, x):  # Chan et al.'s merge of a non-empty batch (B, dim)'s mean and squared deviations
+        n, b_mean = self.n + len(x), x.mean(0)
         delta = b_mean - self.mean
         self.mean = self.mean + delta * len(x) / n
         self.m2 = self.m2 + ((x - b_mean) ** 2).sum(0) + delta ** 2 * self.n * len(x) / n
@@ -142,7 +131,7 @@ class RunningNorm:
         return np.ones_like(self.mean) if self.n < 2 else np.maximum(np.sqrt(self.m2 / self.n), 1e-3)
 
     def __call__(self, x):
-        return np.clip((x - self.mean) / self.std, -self.clip, self.clip)
+        return np.clip((x - self.mean) / self.std, -10.0, 10.0)
 
 
 # --- the PPO pieces ------------------------------------------------------------------------------
@@ -177,30 +166,22 @@ def early_stop(scores, patience):
 
 
 # --- rollouts: one whole episode per job -----------------------------------------------------------
-def stage2_env(c):
-    """The training world of a config dict, for the workers and the scoring alike, on the config's rewards."""
-    springs = SpringParams(**c["spring_params"]) if c["spring_params"] else None
-    return Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"], flight_flag=True,
-                  reward_stage=2, randomize=c["randomize"], spring_params=springs, h_until_landing=c["h_until_landing"],
-                  reward_c=c.get("rewards"))
-
-
 EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")
 REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
 PROGRESS_FIELDS = ["update", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
-                   *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "learn_frac", "select_return"]
+                   *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "select_return"]
 
 
 class RolloutWorker:
-    """One world and its stage-1 controller (the cloning teacher; switches: the stage-1 file's low_pass and
-    selector). Each episode is reset with its own seed: the pool's index seeds nothing."""
+    """The training world of a config dict c, on c's rewards, and its stage-1 controller (the cloning teacher;
+    switches: the stage-1 file's low_pass and selector). Each episode is reset with its own seed."""
 
-    def __init__(self, c, stage1_params, index=0, switches=None):
-        self.c, self.env = c, stage2_env(c)
+    def __init__(self, c, stage1_params, switches=None):
+        springs = go1_env.SpringParams(**c["spring_params"]) if c["spring_params"] else None
+        self.c, self.env = c, Go1Env(c["task"], springs=c["robot"] == "springs", obs_noise=c["obs_noise"],
+                                     flight_flag=True, reward_stage=2, randomize=c["randomize"], spring_params=springs,
+                                     h_until_landing=c["h_until_landing"], reward_c=c.get("rewards"))
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"], **(switches or {}))
-
-    def close(self):
-        self.env.close()
 
     def critic_input(self, s, info):
         if not self.c["critic_privileged"]:
@@ -208,8 +189,8 @@ class RolloutWorker:
         return np.concatenate([s, [info["pos"][0] - self.env.x0, info["vel"][0], info["t"] / self.env.max_steps]])
 
     def episode(self, job):
-        """One episode. phase: finetune (the network acts), teacher (stage 1 acts: cloning data) or student (the
-        network acts and stage 1 labels: DAgger)."""
+        """One episode. phase: finetune (the network acts), teacher (stage 1 acts: cloning data), student (the
+        network acts and stage 1 labels: DAgger) or select (the network's mean action, as policy.npz acts)."""
         actor, critic, log_std, mean, std, phase, seed = job
         rng, std_a = np.random.default_rng([seed, 2]), np.exp(log_std)  # action noise, apart from the world's streams
         obs, info = self.env.reset(seed=seed)
@@ -225,7 +206,7 @@ class RolloutWorker:
             a_ars, landing = self.teacher.act(obs, info)  # what stage 1 would do here
             if phase in ("teacher", "student"):  # noise lets the data cover states just off the path (DART)
                 a = (a_ars if phase == "teacher" else mu) + self.c["bc_noise"] * rng.standard_normal(ACT_DIM)
-            a_env, c_in = np.clip(a, -1.0, 1.0), self.critic_input(s, info)
+            a_env, c_in = np.clip(mu if phase == "select" else a, -1.0, 1.0), self.critic_input(s, info)
             obs_next, r, terminated, truncated, info = self.env.step(a_env, landing=landing and phase == "teacher")
             steps.append((obs, s, c_in, a, a_ars, logp, mlp_forward(critic, c_in)[0],
                           float(np.linalg.norm(np.clip(mu, -1, 1) - a_ars)), r))
@@ -241,36 +222,36 @@ class RolloutWorker:
         return out
 
 
-def collect(pool, model, norm, phase, n_steps, seed, *index):
-    """Whole episodes, seeded from (seed, *index, j) for j = 0, 1, ..., until they hold n_steps transitions."""
+def collect(pool, model, norm, phase, seeds, n_steps=math.inf):
+    """Whole episodes of the network and normaliser as they are now, one per seed, until they hold n_steps
+    transitions (seeds: endless) or the seeds run out."""
     net = (numpy_weights(model.actor), numpy_weights(model.critic), model.log_std.detach().numpy().copy(),
            norm.mean.copy(), norm.std.copy(), phase)
-    jobs = (net + (common.train_seed(seed, "ppo_rollout", *index, j),) for j in itertools.count())
-    return pool.run(jobs, enough=lambda eps: sum(len(e["rewards"]) for e in eps) >= n_steps)
+    return pool.run((net + (seed,) for seed in seeds), lambda eps: sum(len(e["rewards"]) for e in eps) >= n_steps)
 
 
 def episode_means(parts):  # the mean over a rollout's episodes of each of their figures
     return {k: float(np.mean([p["episode"][k] for p in parts])) for k in parts[0]["episode"]}
 
 
-def select_score(env, model, norm, seed, n_episodes):
-    """Mean dense return of the mean action on n_episodes fixed episodes (seeds of their own)."""
-    runner = NetworkController(numpy_weights(model.actor), norm.mean.copy(), norm.std.copy())
-    seeds = [common.train_seed(seed, "ppo_select", e) for e in range(n_episodes)]
-    return float(np.mean([go1_env.run_episode(env, runner, seed=s)[0] for s in seeds]))
+def select_score(pool, model, norm, cfg):
+    """Mean dense return of the mean action on select_episodes fixed episodes (seeds of their own)."""
+    seeds = [common.train_seed(cfg.seed, "ppo_select", e) for e in range(cfg.select_episodes)]
+    return episode_means(collect(pool, model, norm, "select", seeds))["return"]
 
 
-def behaviour_cloning(cfg, model, norm, pool, score=None):
+def behaviour_cloning(cfg, model, norm, pool):
     """Not in the paper: the actor's mean regressed onto the stage-1 actions in DAgger rounds (Ross et al. 2011),
     each refitting on all data so far. Cloned alone, the network lets a knee touch the ground; PPO then makes it
-    land safely (measured: jump in place, springs). With score(model, norm) (bc_select) the best-scored round's network
-    and normaliser are kept and its score returned, because a refit can lose what the round before had learnt
+    land safely (measured: jump in place, springs). With bc_select the best-scored round's network and normaliser
+    are kept and its score returned, because a refit can lose what the round before had learnt
     (back-flip rounds 10-15 landed 58, 1, 75, 63, 30 and 25 % of the flips)."""
     t0, raws, targets, best = time.time(), [], [], None
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
     for k in range(cfg.bc_rounds):
-        parts = collect(pool, model, norm, "student" if k else "teacher", math.ceil(cfg.bc_steps / cfg.bc_rounds),
-                        cfg.seed, 0, k)
+        seeds = (common.train_seed(cfg.seed, "ppo_rollout", 0, k, j) for j in itertools.count())
+        parts = collect(pool, model, norm, "student" if k else "teacher", seeds,
+                        math.ceil(cfg.bc_steps / cfg.bc_rounds))
         rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 0, k))
         raws.append(np.concatenate([p["obs_raw"] for p in parts]))
         targets.append(np.concatenate([p["a_ars"] for p in parts]))
@@ -278,27 +259,25 @@ def behaviour_cloning(cfg, model, norm, pool, score=None):
         obs = torch.as_tensor(norm(np.concatenate(raws)), dtype=torch.float32)
         target = torch.as_tensor(np.concatenate(targets), dtype=torch.float32)
         for idx in minibatches(rng, len(obs), cfg.minibatch, cfg.bc_epochs):
-            loss = ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean()
             bc_opt.zero_grad()
-            loss.backward()
+            ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean().backward()
             bc_opt.step()
         with torch.no_grad():
             err = (model.actor(obs).clamp(-1, 1) - target).norm(dim=-1).mean().item()
         drove = episode_means(parts)
         line = (f"behaviour cloning round {k + 1}/{cfg.bc_rounds}: {obs.shape[0]} steps, action error {err:.3f}, "
                 f"{'stage 1' if k == 0 else 'network'} drove: h {drove['max_height']:.3f} m, ok {drove['success']:.0%}")
-        if score is not None:
-            s = score(model, norm)
+        if cfg.bc_select:
+            s = select_score(pool, model, norm, cfg)
             line += f", scored {s:.3f}"
             if best is None or s > best[0]:
                 best = (s, k, copy.deepcopy(model.actor.state_dict()), norm.n, norm.mean.copy(), norm.m2.copy())
         print(f"{line}, {time.time() - t0:.0f} s", flush=True)
-    if best is None:
-        return None
-    s, k, state, norm.n, norm.mean, norm.m2 = best
-    model.actor.load_state_dict(state)
-    print(f"behaviour cloning keeps round {k + 1}'s network (scored {s:.3f})", flush=True)
-    return s
+    if best is not None:
+        s, k, state, norm.n, norm.mean, norm.m2 = best
+        model.actor.load_state_dict(state)
+        print(f"behaviour cloning keeps round {k + 1}'s network (scored {s:.3f})", flush=True)
+        return s
 
 
 def learn(cfg, model, opt, parts, update):
@@ -308,28 +287,21 @@ def learn(cfg, model, opt, parts, update):
     cat = lambda k: torch.as_tensor(np.concatenate([p[k] for p in parts]), dtype=torch.float32)  # noqa: E731
     obs_b, crit_b, act_b, logp_b, adv_b, ret_b = map(cat, ("obs", "critic_in", "actions", "logp", "adv", "ret"))
     adv_b = (adv_b - adv_b.mean()) / (adv_b.std() + 1e-8)
-    bad = f"at update {update}; the last good checkpoint is kept"
-    if not (torch.isfinite(adv_b).all() and torch.isfinite(obs_b).all() and torch.isfinite(crit_b).all()):
-        raise RuntimeError(f"non-finite rollout data {bad}")
     rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 1, update - 1))
     losses = []
     for idx in minibatches(rng, len(obs_b), cfg.minibatch, cfg.epochs):
-        pg = ppo_loss(model.dist(obs_b[idx]).log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
-        v = ((model.value(crit_b[idx]) - ret_b[idx]) ** 2).mean()
-        loss = pg + cfg.vf_coef * v
-        if not torch.isfinite(loss):
-            raise RuntimeError(f"learning produced a non-finite loss {bad}")
+        pi = torch.distributions.Normal(model.actor(obs_b[idx]), model.log_std.exp(), validate_args=False)  # Eq. (2)
+        pg = ppo_loss(pi.log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
+        v = ((model.critic(crit_b[idx]).squeeze(-1) - ret_b[idx]) ** 2).mean()
         opt.zero_grad()
-        loss.backward()
+        (pg + cfg.vf_coef * v).backward()  # L of the box above
         nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
         opt.step()
         losses.append((pg.item(), v.item()))
-    with torch.no_grad():
-        if not (all(torch.isfinite(p).all() for p in model.parameters())
-                and torch.isfinite(model.actor(obs_b)).all() and torch.isfinite(model.value(crit_b)).all()):
-            raise RuntimeError(f"the update made the network non-finite {bad}")
-    pg_losses, v_losses = zip(*losses)
-    return float(np.mean(pg_losses)), float(np.mean(v_losses))
+    # a non-finite loss (from the rollout or the network) leaves non-finite weights: one check, before any save
+    if not all(torch.isfinite(p).all() for p in model.parameters()):
+        raise RuntimeError(f"the update made the network non-finite at update {update}; the last checkpoint is kept")
+    return tuple(float(np.mean(x)) for x in zip(*losses))
 
 
 def train(cfg):
@@ -363,7 +335,7 @@ def train(cfg):
         norm.n, norm.mean, norm.m2 = int(ck.pop("norm_n")), ck.pop("norm_mean").numpy(), ck.pop("norm_m2").numpy()
         st.update(ck)
         print(f"resuming {run_dir} at update {st['update']}, {st['env_steps']} env steps", flush=True)
-    common.trim_progress(path("progress.csv"), PROGRESS_FIELDS, "update", st["update"])
+    rows = common.read_progress(path("progress.csv"), "update", st["update"])
     t_start = time.time() - st["wall_time"]
 
     def save_checkpoint():
@@ -379,68 +351,51 @@ def train(cfg):
         scored = {} if score is None else {"selected_update": st["update"], "selected_score": score}
         save_policy(path("policy.npz"), model, norm, cfg.task, cfg.robot, config | scored)
 
-    select_env = []  # made once, in this process, while the workers wait
-
-    def score(m, n):
-        select_env[:] = select_env or [stage2_env(config)]
-        return select_score(select_env[0], m, n, cfg.seed, cfg.select_episodes)
-    switches = go1_env.stage1_switches(stage1_meta["config"])
-    pool = common.WorkerPool(cfg.workers, functools.partial(RolloutWorker, config, stage1_params, switches=switches),
-                             RolloutWorker.episode)
-    try:
+    worker = functools.partial(RolloutWorker, config, stage1_params, go1_env.stage1_switches(stage1_meta["config"]))
+    with common.WorkerPool(cfg.workers, worker, RolloutWorker.episode) as pool:
         if cfg.bc_steps > 0 and not resuming:
-            clone_score = behaviour_cloning(cfg, model, norm, pool, score=score if cfg.bc_select else None)
+            clone_score = behaviour_cloning(cfg, model, norm, pool)
             if clone_score is not None:  # the clone is the first candidate (update 0)
                 st["scores"] = [clone_score]
                 keep(clone_score)
             save_checkpoint()  # a kill from here on resumes after the cloning
-        print(f"columns: err = action error against stage 1; R = mean episode return of the rollout, height = "
-              f"highest trunk height (standing: {go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, "
-              f"ok = success, over its episodes; std = exploration std; learn = the learner's share of the time; "
-              f"select = the mean policy's score on {cfg.select_episodes} fixed episodes", flush=True)
+        print(f"columns: err = action error against stage 1; R, height (standing: {go1_env.STANDING_Z[cfg.robot]:.2f}"
+              " m), d = forward travel, ok = success: over the rollout's episodes; std = exploration std; select = the"
+              f" mean action's score on {cfg.select_episodes} fixed episodes", flush=True)
         eta_t0, eta_steps0 = time.time(), st["env_steps"]  # the ETA of the PPO updates, not of the cloning
         while st["env_steps"] < cfg.finetune_steps and not early_stop(st["scores"], cfg.patience):
-            t0 = time.time()
-            parts = collect(pool, model, norm, "finetune", cfg.rollout_steps, cfg.seed, 1, st["update"])
-            t_collect = time.time() - t0
+            seeds = (common.train_seed(cfg.seed, "ppo_rollout", 1, st["update"], j) for j in itertools.count())
+            parts = collect(pool, model, norm, "finetune", seeds, cfg.rollout_steps)
             st["update"] += 1
             pg_loss, v_loss = learn(cfg, model, opt, parts, st["update"])
             obs_raw = np.concatenate([p["obs_raw"] for p in parts])
             if not cfg.bc_steps:  # after a cloning the normaliser stays the clone's (see RECIPES)
                 norm.update(obs_raw)
             st["env_steps"] += len(obs_raw)
-            t_learn = time.time() - t0 - t_collect
-            imit_err = float(np.concatenate([p["imit_err"] for p in parts]).mean())
             means = episode_means(parts)  # the return, the metrics and the reward terms
-            mean_return = means.pop("return")
             row = {"update": st["update"], "env_steps": st["env_steps"], "wall_time": round(time.time() - t_start, 2),
-                   "mean_return": mean_return, "imitation_error": imit_err, "episodes": len(parts),
-                   "policy_std": float(model.log_std.detach().exp().mean()), "pg_loss": pg_loss, "v_loss": v_loss,
-                   "learn_frac": t_learn / (t_learn + t_collect), **means}
-            selected = ""
+                   "mean_return": means.pop("return"), "episodes": len(parts), "pg_loss": pg_loss, "v_loss": v_loss,
+                   "imitation_error": float(np.concatenate([p["imit_err"] for p in parts]).mean()),
+                   "policy_std": float(model.log_std.detach().exp().mean()), **means}
             if cfg.select_every and (st["update"] % cfg.select_every == 0 or st["env_steps"] >= cfg.finetune_steps):
-                row["select_return"] = score(model, norm)
+                row["select_return"] = select_score(pool, model, norm, cfg)
                 st["scores"].append(row["select_return"])
-                if row["select_return"] > st["best_score"]:
-                    keep(row["select_return"])
-                selected = f" | select {row['select_return']:.3f} (best {st['best_score']:.3f} @ {st['best_update']})"
-            common.append_row(path("progress.csv"), PROGRESS_FIELDS, row)
-            if st["best_score"] == -math.inf:
-                keep(None)
+            if st["best_score"] == -math.inf or row.get("select_return", -math.inf) > st["best_score"]:
+                keep(row.get("select_return"))  # before the first scoring: the latest network
+            rows.append(row)
+            common.write_progress(path("progress.csv"), PROGRESS_FIELDS, rows)
             save_checkpoint()
             eta = ((time.time() - eta_t0) / max(st["env_steps"] - eta_steps0, 1)
                    * max(cfg.finetune_steps - st["env_steps"], 0))
-            print(f"upd {st['update']:4d} | steps {st['env_steps']:8d} | err {imit_err:.3f} | R "
+            sel = (f" | select {row['select_return']:.3f} (best {st['best_score']:.3f} @ {st['best_update']})"
+                   if "select_return" in row else "")
+            print(f"upd {st['update']:4d} | steps {st['env_steps']:8d} | err {row['imitation_error']:.3f} | R "
                   f"{row['mean_return']:.3f} height {row['max_height']:.3f} m d {row['distance']:+.3f} m ok "
-                  f"{row['success']:.0%} | std {row['policy_std']:.2f} learn {row['learn_frac']:.0%}{selected} | "
-                  f"{st['wall_time'] / 60:5.1f} min, ETA {eta / 60:5.1f} min", flush=True)
+                  f"{row['success']:.0%} | std {row['policy_std']:.2f}{sel} | {st['wall_time'] / 60:5.1f} min, ETA "
+                  f"{eta / 60:5.1f} min", flush=True)
         if early_stop(st["scores"], cfg.patience):
             print(f"early stop: no better score in the last {cfg.patience} scorings (best {st['best_score']:.3f} at "
                   f"update {st['best_update']})", flush=True)
-    finally:
-        pool.close()
-        for env in select_env:
-            env.close()
     print(f"done: {run_dir}/policy.npz", flush=True)
     return run_dir
 

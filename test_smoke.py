@@ -694,8 +694,8 @@ def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
     assert c[10, dim + 2] == pytest.approx(10 / worker.env.max_steps)
     plain = ppo.RolloutWorker(dict(cfg, critic_privileged=False), params)
     assert plain.critic_input(np.zeros(dim), {"pos": (0, 0, 0)}).shape == (dim,)
-    worker.close()
-    plain.close()
+    worker.env.close()
+    plain.env.close()
 
 
 def test_ppo_end_to_end(tmp_path):
@@ -1105,26 +1105,20 @@ def test_failing_or_dead_worker_stops_the_run():
     import time as _time
     import functools
     make = functools.partial(ars.make_env, ars.config(obs_noise=False))
-    pool = common.WorkerPool(2, make, ars.rollout)
-    try:
+    with common.WorkerPool(2, make, ars.rollout) as pool:
         bad = {"W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
                "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
         with pytest.raises(RuntimeError, match=r"a worker failed: ValueError"):
             pool.run([(bad, 0)])
-    finally:
-        pool.close()
-    pool = common.WorkerPool(2, make, ars.rollout)
-    try:
+    with common.WorkerPool(2, make, ars.rollout) as pool:
         good = {"W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
                 "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
         assert len(pool.run([(good, 0), (good, 1)])) == 2
-        os.kill(list(pool.pool._processes)[1], signal.SIGKILL)  # one of the two worker processes
+        os.kill(list(pool._processes)[1], signal.SIGKILL)  # one of the two worker processes
         t0 = _time.time()
-        with pytest.raises(RuntimeError, match="a worker died"):
+        with pytest.raises(RuntimeError, match="terminated abruptly"):  # concurrent.futures' BrokenProcessPool
             pool.run([(good, k) for k in range(6)])
         assert _time.time() - t0 < 30
-    finally:
-        pool.close()
 
 
 @pytest.mark.parametrize("flags, message", [
@@ -1541,15 +1535,12 @@ def test_worker_pool_results_in_job_order_and_the_shortest_enough_prefix():
         import time as _time
         _time.sleep(0.01 * ((k * 7) % 3))
         return k
-    pool = common.WorkerPool(3, lambda i: Sleeper(), work)
-    try:
+    with common.WorkerPool(3, lambda: Sleeper(), work) as pool:
         assert pool.run(range(10)) == list(range(10))
         import itertools
         got = pool.run(itertools.count(), enough=lambda res: sum(res) >= 10)  # endless jobs
         assert got == [0, 1, 2, 3, 4]
         assert pool.run(range(3)) == [0, 1, 2]  # nothing of the last run is left in the pipes
-    finally:
-        pool.close()
 
 
 # --- seeds apart, exact resume, kills, full disks, policy files that keep their robot -------------------
@@ -1632,7 +1623,7 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path)
     # and the world is built on the rewards the config records, in the workers too (not re-read from rewards.py)
     import ppo
     other = dict(saved["rewards"], a_d=0.5)
-    env = ppo.stage2_env(dict(saved, rewards=other))
+    env = ppo.RolloutWorker(dict(saved, rewards=other), go1_env.load_policy(init)[0]).env
     assert env.reward_c == other and env.reward_c != rewards.STAGE2["jump_in_place"]
     env.close()
 
