@@ -1,5 +1,4 @@
-"""What ars.py and ppo.py share and neither is about: settings and the command line, training seeds,
-run folders, files that survive a kill or a full disk, and the worker pool. numpy only."""
+"""What ars.py and ppo.py share: settings and command line, training seeds, run folders, safe files, the worker pool."""
 import argparse
 import contextlib
 import csv
@@ -17,12 +16,11 @@ import numpy as np
 RUN = dict(task="jump_in_place", robot="springs", seed=1, obs_noise=True, randomize=False, k_hip=None, k_thigh=None,
            k_calf=None, spring_damping=None, workers=0, out="runs", run_dir="", resume=False, overwrite=False)
 HOW_STARTED = ("resume", "overwrite", "workers", "out")  # not recorded with a run; run_dir may change on --resume
-HELP = dict(robot="springs | rigid", seed="seeds every episode, direction and weight of the run",
-            obs_noise="white observation noise (Sec. III-A)", randomize="domain randomisation (Table II)",
-            k_hip="[N m/rad] (springs robot; default: springs.py's)", k_thigh="[N m/rad]", k_calf="[N m/rad]",
-            spring_damping="[N m s/rad] c of every active spring", workers="rollout processes (0: one per core)",
-            out="parent of the default run folder", run_dir="the run folder (default: <out>/<task>_<robot>_stage<n>"
-            "_seed<seed>)", resume="continue the run (the same settings)", overwrite="replace the run folder's files")
+HELP = dict(robot="springs | rigid", seed="seeds the whole run", obs_noise="white observation noise (Sec. III-A)",
+            randomize="domain randomisation (Table II)", k_hip="[N m/rad] (springs robot; default: springs.py's)",
+            k_thigh="[N m/rad]", k_calf="[N m/rad]", spring_damping="[N m s/rad]", workers="rollout processes (0: one "
+            "per core)", out="parent of the default run folder", run_dir="default: <out>/<task>_<robot>_stage<n>_seed"
+            "<seed>", resume="continue the run folder's run", overwrite="replace the run folder's files")
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -34,11 +32,8 @@ class OneLineParser(argparse.ArgumentParser):
 
 def set_value(key, text, kind):
     """--set's KEY=VALUE text as the setting's type, or a one-line error."""
-    with contextlib.suppress(ValueError, OverflowError):  # not a number, or int("inf")
-        if kind is bool and text.lower() in ("true", "false", "1", "0"):
-            return text.lower() in ("true", "1")
-        if kind is not bool and (kind is float or float(text) == int(float(text))):
-            return kind(float(text))
+    with contextlib.suppress(KeyError, ValueError):  # not true or false; not a number, or not a whole one
+        return {"true": True, "false": False}[text.lower()] if kind is bool else kind(text)
     words = {bool: "true or false", int: "a whole number", float: "a number"}
     raise ValueError(f"--set {key} takes {words[kind]}, not {text!r}")
 
@@ -48,16 +43,15 @@ def settings(defaults, recipes, flags, argv=(), description="", help_=None, **gi
     `flags` are flags; --set KEY=VALUE,... changes any other setting), then `given`."""
     first = defaults | recipes[defaults["task"]]
     keys = ", ".join(k for k in first if k not in flags)
-    parser = OneLineParser(description=description, epilog=f"settings for --set: {keys} (RECIPES in the script "
-                           "has each task's values)")
+    parser = OneLineParser(description=description)
     for name in flags:
         value, text = defaults[name], (HELP | dict(task=" | ".join(recipes)) | (help_ or {})).get(name, "")
         text += f" (default: {value})" if value not in (None, "") else ""
         kind = dict(action=argparse.BooleanOptionalAction) if isinstance(value, bool) else dict(
             type=float if value is None else type(value))
         parser.add_argument("--" + name.replace("_", "-"), default=value, help=text, **kind)
-    parser.add_argument("--set", default="", metavar="KEY=VALUE,...",
-                        help="change settings of the task's recipe for this run (config.json records them)")
+    parser.add_argument("--set", default="", metavar="KEY=VALUE,...", help=f"change settings of the task's recipe "
+                        f"(RECIPES in the script) for this run, and config.json records them: {keys}")
     args = vars(parser.parse_args(argv)) | given
     for item in filter(None, args.pop("set").split(",")):
         key, _, text = (s.strip() for s in item.partition("="))
@@ -101,8 +95,7 @@ ROLES = ("ars_train", "ars_eval", "ars_select", "ppo_rollout", "ppo_select", "pp
 
 
 def train_seed(seed, role, *index):
-    state = np.random.SeedSequence([seed, ROLES.index(role) + 1, *index]).generate_state(1, np.uint64)[0]
-    return int(state) | (1 << 63)
+    return int(np.random.SeedSequence([seed, ROLES.index(role) + 1, *index]).generate_state(1, np.uint64)[0]) | 1 << 63
 
 
 # --- files that survive a kill and a full disk ----------------------------------------------------
@@ -149,20 +142,18 @@ def check_output(path):
 
 
 def start_run(cfg, stage, checkpoint, **extra):
-    """The run folder (--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>; out is made if its parent exists)
-    ready -> (folder, the config it records: cfg but HOW_STARTED, then extra; True if a checkpoint is resumed).
-    --resume continues the run under its settings (from the start if it has no checkpoint yet); else an existing
-    run is refused unless --overwrite, which replaces this script's files and nothing else."""
+    """The run folder (--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>) ready -> (folder, its config: cfg but
+    HOW_STARTED, then extra; True if a checkpoint is resumed). --resume continues a run under its settings, from the
+    start if it has no checkpoint yet; an existing run is refused unless --overwrite, which replaces our files."""
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
     config = {k: v for k, v in vars(cfg).items() if k not in HOW_STARTED} | dict(run_dir=run_dir, stage=stage) | extra
     if os.path.isfile(run_dir):
         raise ValueError(f"run folder {run_dir} is a file")
     if resuming := cfg.resume and os.path.isfile(os.path.join(run_dir, checkpoint)):
         with open(os.path.join(run_dir, "config.json")) as f:
-            saved = json.load(f)
-        for key, value in config.items():
-            if key != "run_dir" and saved.get(key) != value:
-                raise ValueError(f"--resume: the run in {run_dir} has {key}={saved.get(key)!r}, not {value!r}")
+            saved = json.load(f) | dict(run_dir=run_dir)  # the folder may have moved
+        if key := next((k for k, v in config.items() if saved.get(k) != v), None):
+            raise ValueError(f"--resume: the run in {run_dir} has {key}={saved.get(key)!r}, not {config[key]!r}")
     elif not cfg.resume and os.path.isdir(run_dir) and os.listdir(run_dir) and not cfg.overwrite:
         raise ValueError(f"run folder {run_dir} exists; pass --resume to continue it or --overwrite to replace it")
     if not os.path.isdir(run_dir):  # made with out where out is missing
@@ -187,23 +178,19 @@ def _start(make_env, work):  # in each worker process: its world and the work fu
 
 
 def _job(job):
-    try:
-        return _work(_env, job)
-    except Exception as e:  # the worker's own error: one line in the main process
-        raise RuntimeError(f"a worker failed: {type(e).__name__}: {e}") from None
+    return _work(_env, job)
 
 
 class WorkerPool(ProcessPoolExecutor):
-    """n processes (0: one per core), each with its own world make_env(), answering a job with work(env, job), in
-    job order: a run is the same for any number of workers. A with block closes the pool."""
+    """n processes (0: one per core), each with its own world make_env(). run(jobs) answers each with work(env, job),
+    n in flight, in job order (the same for any number of workers), or with enough(results) the shortest prefix for
+    which it holds (jobs: endless); a worker's error, or its death (BrokenProcessPool), stops it. `with` closes it."""
 
     def __init__(self, n, make_env, work):
         self.n = n or os.cpu_count() or 1
         super().__init__(self.n, initializer=_start, initargs=(make_env, work))
 
     def run(self, jobs, enough=None):
-        """n jobs in flight (an endless iterable if enough is given): the results, or the shortest prefix of them
-        for which enough(results) holds. A worker that raises or dies (BrokenProcessPool) stops the run."""
         jobs, results, flying = iter(jobs), [], []
         while not (enough and results and enough(results)):
             flying += [self.submit(_job, job) for job in itertools.islice(jobs, self.n - len(flying))]

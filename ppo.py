@@ -2,10 +2,9 @@
 
 One network, two phases:
   1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller (policy
-     + 3 Hz filter + behaviour selector) does in the same state, in DAgger rounds (round 1 driven by stage 1, the
-     rest by the network), with DART action noise where the recipe has it (bc_noise). The paper warm-starts with
-     PPO on an imitation reward (Sec. II-B-2); here that never left the standing pose, and after the cloning it
-     cost height.
+     + 3 Hz filter + behaviour selector) does in the same state, in DAgger rounds (the network drives from round 2
+     on), with DART action noise where the recipe has it (bc_noise). The paper warm-starts with PPO on an imitation
+     reward (Sec. II-B-2); here that never left the standing pose, and after the cloning it cost height.
   2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV.
 The network sees the flight flag b (16-D observation) and acts alone: no selector, no filter.
 
@@ -66,9 +65,8 @@ RECIPES = {
     # cloned in 15 longer rounds, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after 1-3
     # updates) and 16 k-step rollouts, every update scored on 32 episodes (with 16 it kept a 75 % one)
     "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, log_std_init=-4.6, lr=2e-5,
-                                         rollout_steps=16384, finetune_steps=600_000, select_every=1,
-                                         select_episodes=32, patience=10, critic_privileged=True,
-                                         h_until_landing=False),
+                                         rollout_steps=16384, finetune_steps=600_000, select_every=1, patience=10,
+                                         select_episodes=32, critic_privileged=True, h_until_landing=False),
 }
 # Not in the paper: critic_privileged also gives the value network the forward travel x - x0 [m], the forward
 # velocity [m/s] and the elapsed fraction of the episode, because V depends on them when r_d pays the travel.
@@ -152,12 +150,13 @@ def ppo_loss(new_logp, old_logp, adv, clip):
     return -torch.min(ratio * adv, torch.clamp(ratio, 1.0 - clip, 1.0 + clip) * adv).mean()
 
 
-def minibatches(rng, n, size, epochs):
-    """Index tensors of `epochs` passes over n samples, each pass in a new random order."""
+def minibatches(cfg, n, epochs, *index):
+    """Index tensors of `epochs` passes over n samples in minibatches, each pass in a new order (seeded by index)."""
+    rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", *index))
     for _ in range(epochs):
         perm = rng.permutation(n)
-        for i in range(0, n, size):
-            yield torch.as_tensor(perm[i:i + size])
+        for i in range(0, n, cfg.minibatch):
+            yield torch.as_tensor(perm[i:i + cfg.minibatch])
 
 
 def early_stop(scores, patience):
@@ -183,10 +182,9 @@ class RolloutWorker:
                                      h_until_landing=c["h_until_landing"], reward_c=c.get("rewards"))
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"], **(switches or {}))
 
-    def critic_input(self, s, info):
-        if not self.c["critic_privileged"]:
-            return s
-        return np.concatenate([s, [info["pos"][0] - self.env.x0, info["vel"][0], info["t"] / self.env.max_steps]])
+    def critic_input(self, s, info):  # critic_privileged: also x - x0, vx and t / T (PRIVILEGED)
+        extra = [info["pos"][0] - self.env.x0, info["vel"][0], info["t"] / self.env.max_steps]
+        return np.concatenate([s, extra]) if self.c["critic_privileged"] else s
 
     def episode(self, job):
         """One episode. phase: finetune (the network acts), teacher (stage 1 acts: cloning data), student (the
@@ -196,8 +194,8 @@ class RolloutWorker:
         obs, info = self.env.reset(seed=seed)
         self.teacher.reset()
         keys = ("obs_raw", "obs", "critic_in", "actions", "a_ars", "logp", "values", "imit_err", "rewards")
-        steps, ep_return, terms, done = [], 0.0, {}, False  # steps: one tuple of `keys` per step
-        while not done:
+        steps, ep_return, terms, terminated, truncated = [], 0.0, {}, False, False  # steps: a tuple of `keys` each
+        while not (terminated or truncated):
             s = np.clip((obs - mean) / std, -10.0, 10.0)
             mu = mlp_forward(actor, s)
             a = mu + std_a * rng.standard_normal(ACT_DIM)
@@ -213,7 +211,6 @@ class RolloutWorker:
             obs, ep_return = obs_next, ep_return + r
             for k, v in info["terms"].items():
                 terms[k] = terms.get(k, 0.0) + v
-            done = terminated or truncated
         out = {k: np.array(v) for k, v in zip(keys, zip(*steps))}
         s = np.clip((obs - mean) / std, -10.0, 10.0)
         out["last_value"] = float(mlp_forward(critic, self.critic_input(s, info))[0]) if truncated else 0.0
@@ -223,8 +220,7 @@ class RolloutWorker:
 
 
 def collect(pool, model, norm, phase, seeds, n_steps=math.inf):
-    """Whole episodes of the network and normaliser as they are now, one per seed, until they hold n_steps
-    transitions (seeds: endless) or the seeds run out."""
+    """Whole episodes of the network and normaliser as they are now, one per seed, to n_steps transitions in all."""
     net = (numpy_weights(model.actor), numpy_weights(model.critic), model.log_std.detach().numpy().copy(),
            norm.mean.copy(), norm.std.copy(), phase)
     return pool.run((net + (seed,) for seed in seeds), lambda eps: sum(len(e["rewards"]) for e in eps) >= n_steps)
@@ -252,13 +248,12 @@ def behaviour_cloning(cfg, model, norm, pool):
         seeds = (common.train_seed(cfg.seed, "ppo_rollout", 0, k, j) for j in itertools.count())
         parts = collect(pool, model, norm, "student" if k else "teacher", seeds,
                         math.ceil(cfg.bc_steps / cfg.bc_rounds))
-        rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 0, k))
         raws.append(np.concatenate([p["obs_raw"] for p in parts]))
         targets.append(np.concatenate([p["a_ars"] for p in parts]))
         norm.update(raws[-1])
         obs = torch.as_tensor(norm(np.concatenate(raws)), dtype=torch.float32)
         target = torch.as_tensor(np.concatenate(targets), dtype=torch.float32)
-        for idx in minibatches(rng, len(obs), cfg.minibatch, cfg.bc_epochs):
+        for idx in minibatches(cfg, len(obs), cfg.bc_epochs, 0, k):
             bc_opt.zero_grad()
             ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean().backward()
             bc_opt.step()
@@ -287,9 +282,8 @@ def learn(cfg, model, opt, parts, update):
     cat = lambda k: torch.as_tensor(np.concatenate([p[k] for p in parts]), dtype=torch.float32)  # noqa: E731
     obs_b, crit_b, act_b, logp_b, adv_b, ret_b = map(cat, ("obs", "critic_in", "actions", "logp", "adv", "ret"))
     adv_b = (adv_b - adv_b.mean()) / (adv_b.std() + 1e-8)
-    rng = np.random.default_rng(common.train_seed(cfg.seed, "ppo_learner", 1, update - 1))
     losses = []
-    for idx in minibatches(rng, len(obs_b), cfg.minibatch, cfg.epochs):
+    for idx in minibatches(cfg, len(obs_b), cfg.epochs, 1, update - 1):
         pi = torch.distributions.Normal(model.actor(obs_b[idx]), model.log_std.exp(), validate_args=False)  # Eq. (2)
         pg = ppo_loss(pi.log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
         v = ((model.critic(crit_b[idx]).squeeze(-1) - ret_b[idx]) ** 2).mean()
@@ -325,8 +319,7 @@ def train(cfg):
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
-    # the state a checkpoint holds besides the networks
-    st = dict(update=0, env_steps=0, wall_time=0.0, best_score=-math.inf, best_update=0, scores=[])
+    st = dict(update=0, env_steps=0, wall_time=0.0, best_score=-math.inf, best_update=0, scores=[])  # checkpointed
     path = functools.partial(os.path.join, run_dir)
     if resuming:
         ck = torch.load(path("checkpoint.pt"), map_location="cpu", weights_only=True)
@@ -354,8 +347,7 @@ def train(cfg):
     worker = functools.partial(RolloutWorker, config, stage1_params, go1_env.stage1_switches(stage1_meta["config"]))
     with common.WorkerPool(cfg.workers, worker, RolloutWorker.episode) as pool:
         if cfg.bc_steps > 0 and not resuming:
-            clone_score = behaviour_cloning(cfg, model, norm, pool)
-            if clone_score is not None:  # the clone is the first candidate (update 0)
+            if (clone_score := behaviour_cloning(cfg, model, norm, pool)) is not None:  # the first candidate: update 0
                 st["scores"] = [clone_score]
                 keep(clone_score)
             save_checkpoint()  # a kill from here on resumes after the cloning
@@ -401,8 +393,7 @@ def train(cfg):
 
 
 def main(argv=None):
-    common.main("ppo.py", train, argv, "Stage 2: PPO warm-started from a stage-1 policy (see the docstring).", DEFAULTS,
-                RECIPES, FLAGS, HELP)
+    common.main("ppo.py", train, argv, __doc__.splitlines()[0], DEFAULTS, RECIPES, FLAGS, HELP)
 
 
 if __name__ == "__main__":

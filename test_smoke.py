@@ -693,7 +693,8 @@ def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
     assert c[0, dim] == 0.0 and c[0, dim + 2] == 0.0  # the episode's first state: no travel, t = 0
     assert c[10, dim + 2] == pytest.approx(10 / worker.env.max_steps)
     plain = ppo.RolloutWorker(dict(cfg, critic_privileged=False), params)
-    assert plain.critic_input(np.zeros(dim), {"pos": (0, 0, 0)}).shape == (dim,)
+    _, info = plain.env.reset(seed=7)
+    assert np.array_equal(plain.critic_input(np.ones(dim), info), np.ones(dim))
     worker.env.close()
     plain.env.close()
 
@@ -1108,7 +1109,7 @@ def test_failing_or_dead_worker_stops_the_run():
     with common.WorkerPool(2, make, ars.rollout) as pool:
         bad = {"W": np.zeros((6, 3)), "b": np.zeros(6),  # wrong shape: worker raises
                "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
-        with pytest.raises(RuntimeError, match=r"a worker failed: ValueError"):
+        with pytest.raises(ValueError):  # the worker's own error, raised in the main process
             pool.run([(bad, 0)])
     with common.WorkerPool(2, make, ars.rollout) as pool:
         good = {"W": np.zeros((6, OBS_DIM)), "b": np.zeros(6),
