@@ -118,9 +118,9 @@ def write_json(path, obj, kept=""):
 
 
 def read_progress(path, key, last):
-    """progress.csv's rows up to the checkpoint's `last` (a kill can leave one past it)."""
+    """progress.csv's whole rows up to the checkpoint's `last` (a kill can leave one past it)."""
     with contextlib.suppress(FileNotFoundError), open(path) as f:
-        return [r for r in csv.DictReader(f) if int(r[key]) <= last]
+        return [r for r in csv.DictReader(f) if None not in r.values() and int(r[key]) <= last]
     return []
 
 

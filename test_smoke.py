@@ -1148,6 +1148,9 @@ def test_unwritable_output_folders(tmp_path):
     blocker.write_text("x")
     out = run_script(*_ars_args(blocker / "run"))
     assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
+    out = run_script(*_ars_args(blocker))  # the run folder itself is a file
+    assert out.returncode == 2 and f"run folder {blocker} is a file" in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1 and blocker.read_text() == "x"
     init = _stage1_file(tmp_path / "s1.npz")
     out = run_script(*_ppo(init), "--run-dir", str(blocker / "run"))
     assert out.returncode == 2 and "cannot write" in out.stderr and "Traceback" not in out.stderr
@@ -1652,6 +1655,18 @@ def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_pat
     assert out.returncode == 0, out.stderr
     ca, cb = np.load(a / "checkpoint.npz"), np.load(b / "checkpoint.npz")
     assert np.array_equal(ca["c0_theta"], cb["c0_theta"]) and np.array_equal(ca["c0_norm_m2"], cb["c0_norm_m2"])
+
+
+def test_progress_csv_keeps_the_whole_rows_up_to_the_checkpoint(tmp_path):
+    path, names = str(tmp_path / "progress.csv"), ["update", "mean_return", "select_return"]
+    common.write_progress(path, names, [{"update": u, "mean_return": u / 10} for u in (1, 2, 3)])
+    with open(path, "a") as f:
+        f.write("1")  # half a row (a kill during an older version's append)
+    rows = common.read_progress(path, "update", 2)  # row 3 is past the checkpoint
+    assert [(r["update"], r["mean_return"], r["select_return"]) for r in rows] == [("1", "0.1", ""), ("2", "0.2", "")]
+    common.write_progress(path, names, rows + [{"update": 3, "select_return": 1.5}])
+    assert [r["select_return"] for r in common.read_progress(path, "update", 9)] == ["", "", "1.5"]
+    assert common.read_progress(str(tmp_path / "none.csv"), "update", 9) == []
 
 
 def test_write_file_failure_is_one_line_and_leaves_the_old_file(tmp_path):
