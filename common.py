@@ -39,8 +39,7 @@ def set_value(key, text, kind):
 
 
 def settings(defaults, recipes, flags, argv=(), description="", help_=None, **given):
-    """A run's settings: `defaults`, then the task's entry of `recipes`, then the command line argv (the names in
-    `flags` are flags; --set KEY=VALUE,... changes any other setting), then `given`."""
+    """A run's settings: `defaults`, the task's recipe, argv's `flags` and --set KEY=VALUE,... (the rest), `given`."""
     first = defaults | recipes[defaults["task"]]
     keys = ", ".join(k for k in first if k not in flags)
     parser = OneLineParser(description=description)
@@ -95,7 +94,8 @@ ROLES = ("ars_train", "ars_eval", "ars_select", "ppo_rollout", "ppo_select", "pp
 
 
 def train_seed(seed, role, *index):
-    return int(np.random.SeedSequence([seed, ROLES.index(role) + 1, *index]).generate_state(1, np.uint64)[0]) | 1 << 63
+    state = np.random.SeedSequence([seed, ROLES.index(role) + 1, *index]).generate_state(1, np.uint64)[0]
+    return int(state) | (1 << 63)
 
 
 # --- files that survive a kill and a full disk ----------------------------------------------------

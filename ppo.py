@@ -351,9 +351,9 @@ def train(cfg):
                 st["scores"] = [clone_score]
                 keep(clone_score)
             save_checkpoint()  # a kill from here on resumes after the cloning
-        print(f"columns: err = action error against stage 1; R, height (standing: {go1_env.STANDING_Z[cfg.robot]:.2f}"
-              " m), d = forward travel, ok = success: over the rollout's episodes; std = exploration std; select = the"
-              f" mean action's score on {cfg.select_episodes} fixed episodes", flush=True)
+        print(f"columns: err = action error against stage 1; R = return, height (standing: "
+              f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success: means over the rollout's "
+              f"episodes; std = exploration std; select = the mean action's score on fixed episodes", flush=True)
         eta_t0, eta_steps0 = time.time(), st["env_steps"]  # the ETA of the PPO updates, not of the cloning
         while st["env_steps"] < cfg.finetune_steps and not early_stop(st["scores"], cfg.patience):
             seeds = (common.train_seed(cfg.seed, "ppo_rollout", 1, st["update"], j) for j in itertools.count())
@@ -364,7 +364,7 @@ def train(cfg):
             if not cfg.bc_steps:  # after a cloning the normaliser stays the clone's (see RECIPES)
                 norm.update(obs_raw)
             st["env_steps"] += len(obs_raw)
-            means = episode_means(parts)  # the return, the metrics and the reward terms
+            means = episode_means(parts)  # the return (mean_return below), the metrics and the reward terms
             row = {"update": st["update"], "env_steps": st["env_steps"], "wall_time": round(time.time() - t_start, 2),
                    "mean_return": means.pop("return"), "episodes": len(parts), "pg_loss": pg_loss, "v_loss": v_loss,
                    "imitation_error": float(np.concatenate([p["imit_err"] for p in parts]).mean()),
