@@ -1,5 +1,6 @@
-"""Stage 1: Augmented Random Search (ARS V2-t, Mania et al. 2018) finds a linear policy that makes
-the Go1 jump from the sparse end-of-episode reward alone (paper Sec. II-B-1, Eq. (1); Sec. II-C).
+"""Stage 1: Augmented Random Search finds a linear policy for a Go1 jump (paper Sec. II-B-1, Eq. (1)).
+It learns from the sparse end-of-episode reward alone, through the stage-1 controller of Sec. II-C. ARS V2-t
+(Mania et al. 2018): the states normalised, the update from the top b directions only.
 
 The algorithm, one iteration:
 
@@ -45,8 +46,8 @@ SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_
               restarts=6, restart_frac=0.1, low_pass=True, selector=True, hidden=0)  # low_pass, selector: Sec. II-C's
 # filter and behaviour selector; hidden 0: Eq. (1)'s linear policy (n > 0: a tanh layer of n units, Sec. IV-B)
 RECIPES = {
-    # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m, on 3 M 0.758 m (0.947 and
-    # 1.117 m after the stage 2 of that time); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
+    # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m, on 3 M 0.758 m (an older
+    # stage 2 took them to 0.947 and 1.117 m); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
     "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),
     "jump_forward": SEARCH | dict(max_env_steps=3_000_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
@@ -95,7 +96,7 @@ class Normalizer:
 
 
 def ars_update(theta, deltas, r_plus, r_minus, n_top, step_size):
-    """theta + alpha / (b sigma_R) sum_{k in top b} (r_k+ - r_k-) delta_k (ARS V2-t, Alg. 1 line 7).
+    """theta + alpha / (b sigma_R) sum_{k in top b} (r_k+ - r_k-) delta_k (the ARS update step).
 
     deltas (N, P); r_plus, r_minus (N,). Directions ranked by max(r+, r-); sigma_R is the std of
     the 2b returns used. Returns (new theta, indices of the top directions)."""
@@ -141,7 +142,7 @@ def select_seeds(seed, n):
 class Search:
     """One ARS search: its weights, normaliser, iteration count, own env steps and best score."""
 
-    def __init__(self, cfg, c):  # zero, as in ARS; a hidden layer's W0 at random (from zero, no perturbation acts)
+    def __init__(self, cfg, c):  # zero as in ARS; a hidden layer's W0 at random (W0 = W1 = 0: +delta, -delta act alike)
         n, k = sum(int(np.prod(s)) for s in shapes(cfg.hidden).values()), cfg.hidden * OBS_DIM
         self.theta, self.norm = np.zeros(n), Normalizer(OBS_DIM)
         self.theta[:k] = np.random.default_rng(common.train_seed(cfg.seed, "ars_init", c)).normal(0, OBS_DIM ** -0.5, k)
@@ -276,7 +277,7 @@ def train(cfg):
 
 
 def main(argv=None):
-    common.main("ars.py", train, argv, "Stage 1: ARS for the Go1 jumps (see the docstring).", DEFAULTS, RECIPES, FLAGS)
+    common.main("ars.py", train, argv, __doc__.splitlines()[0], DEFAULTS, RECIPES, FLAGS)
 
 
 if __name__ == "__main__":

@@ -1,5 +1,5 @@
 """Evaluate a policy file of either stage: episode metrics and a JSON report (see evaluate()), a GIF, a live view,
-or groups of files compared over their training seeds. The metrics are defined once, in go1_env.py.
+or groups of files compared over training seeds. The metrics (Table I's, Sec. IV) are defined in go1_env.py.
 
     python evaluate.py results/jump_in_place_springs/seed1/stage2.npz --episodes 20 --seed 1000 --json e.json
     python evaluate.py results/jump_in_place_springs/seed1/stage2.npz --gif jump.gif   # or --gui: live
@@ -8,7 +8,6 @@ or groups of files compared over their training seeds. The metrics are defined o
 import contextlib
 import json
 import os
-import signal
 import sys
 import time
 
@@ -95,8 +94,9 @@ def plot_compare(path, labels, means):
     common.write_file(path, lambda f: fig.savefig(f, dpi=90, bbox_inches="tight"), kept="")
 
 
-def render_gif(path, policy_path, seed=1000, strip="", springs=None):
-    """One episode rendered headless (PyBullet's CPU renderer) to a GIF; optionally a strip of six (paper Figs. 1-2)."""
+def render_gif(path, policy_path, seed=1000, springs=None):
+    """One episode rendered headless (PyBullet's CPU renderer) to a GIF, and beside it <name>_strip.png, six
+    snapshots of its first 1.6 s (as the paper's Figs. 1-2)."""
     from PIL import Image
     _, env, controller = policy_env(policy_path, springs)
     p, (width, height), frames = env.p, GIF_SIZE, []
@@ -113,11 +113,11 @@ def render_gif(path, policy_path, seed=1000, strip="", springs=None):
     env.close()
     common.write_file(path, lambda f: frames[0].save(f, format="GIF", save_all=True, append_images=frames[1:],
                                                      duration=int(1000 / GIF_FPS), loop=0), kept="")
-    if strip:
-        six = np.linspace(0, min(len(frames) - 1, int(1.6 * GIF_FPS)), 6)  # the first 1.6 s
-        sheet = Image.fromarray(np.hstack([np.asarray(frames[int(k)]) for k in six]))
-        common.write_file(strip, lambda f: sheet.save(f, format="PNG"), kept="")
-    return len(frames)
+    six = np.linspace(0, min(len(frames) - 1, int(1.6 * GIF_FPS)), 6)
+    sheet = Image.fromarray(np.hstack([np.asarray(frames[int(k)]) for k in six]))
+    strip = os.path.splitext(path)[0] + "_strip.png"
+    common.write_file(strip, lambda f: sheet.save(f, format="PNG"), kept="")
+    return f"{path} ({len(frames)} frames) and {strip}"
 
 
 def watch(policy_path, seed=1000, springs=None):
@@ -126,8 +126,7 @@ def watch(policy_path, seed=1000, springs=None):
         raise RuntimeError("--gui needs a display (DISPLAY is not set); on a machine without one, "
                            "render a GIF with --gif instead")
     _, env, controller = policy_env(policy_path, springs, render=True)
-    p = env.p
-    p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
+    (p := env.p).configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
 
     def follow(info):  # a closed window: the next call raises pybullet.error
         p.resetDebugVisualizerCamera(cameraDistance=1.8, cameraYaw=20, cameraPitch=-12,
@@ -151,9 +150,7 @@ def run(args):
         raise ValueError("give a policy file (or --compare GROUP GROUP ...)")
     if not args.compare and (args.labels or args.plot):
         raise ValueError("--labels and --plot come with --compare")
-    if not args.compare and args.strip and not args.gif:
-        raise ValueError("--strip comes with --gif (the strip is made from the GIF's frames)")
-    for path in filter(None, (args.json, args.plot) if args.compare else (args.json, args.gif, args.strip)):
+    for path in filter(None, (args.json, args.plot) if args.compare else (args.json, args.gif)):
         common.check_output(path)  # before the episodes run
     if args.compare:
         groups = [[p for p in g.split(",") if p] for g in args.compare]
@@ -163,23 +160,19 @@ def run(args):
         if args.json:
             common.write_json(args.json, {"episodes": args.episodes, "seed": args.seed, "randomize": args.randomize,
                                           "groups": [{"label": lb, "files": g, "summaries": m}
-                                                     for lb, g, m in zip(labels, groups, means)]}, kept="")
+                                                     for lb, g, m in zip(labels, groups, means)]})
         if args.plot:
             plot_compare(args.plot, labels, means)
         return
     if args.gui:
         return watch(args.policy, seed=args.seed, springs=kw["springs"])
     if args.gif:
-        n = render_gif(args.gif, args.policy, seed=args.seed, strip=args.strip, springs=kw["springs"])
-        return print(f"wrote {args.gif} ({n} frames)" + (f" and {args.strip}" if args.strip else ""))
+        return print("wrote", render_gif(args.gif, args.policy, seed=args.seed, springs=kw["springs"]))
     report = evaluate(args.policy, args.episodes, args.seed, **kw)
     s, standing = report["summary"], go1_env.STANDING_Z[report["robot"]]
     print(f"{report['task']} / {report['robot']} / stage {report['stage']}: {len(report['episodes'])} episodes\n"
-          f"max_height: the highest trunk height [m] (standing: {standing:.2f} m); distance: the first flight's travel "
-          "from take-off to touchdown [m] (pronk: the episode's); landing_force [N]; rotation: the pitch turned [rad]; "
-          "jumps: flights of 50 ms or more that rise 2 cm (a bounce after the landing counts); success: no fall, "
-          "upright at the end, and a counted jump (jump in place, jump forward) or a whole flip (back-flip); "
-          "return: the reward of the file's stage; std: the spread over the episodes")
+          f"max_height: trunk height [m] (standing {standing:.2f} m); distance: take-off to touchdown [m] (pronk: "
+          "all); jumps: flights >= 50 ms rising 2 cm; success: no fall, upright, a jump (or flip); std: over episodes")
     print("\n".join([f"{'metric':15s} {'mean':>10s} {'std':>10s}"]
                     + [f"{k:15s} {s[k]['mean']:10.3f} {s[k]['std']:10.3f}" for k in SUMMARY_METRICS]))
     if args.json:
@@ -188,7 +181,6 @@ def run(args):
 
 
 def main(argv=None):
-    signal.signal(signal.SIGPIPE, signal.SIG_DFL)  # `evaluate.py ... | head` ends quietly
     parser = common.OneLineParser(description="Evaluate a policy file of stage 1 or 2 (stage1.npz, stage2.npz).")
     parser.add_argument("policy", nargs="?", help="policy file")
     parser.add_argument("--compare", nargs="+", metavar="A,B,...", help="groups of policy files (comma-separated, "
@@ -199,8 +191,8 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")
     parser.add_argument("--randomize", action="store_true", help="a randomised robot every episode (Table II)")
-    parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF instead")
-    parser.add_argument("--strip", default="", help="with --gif: also a PNG strip of six snapshots")
+    parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF and a strip of six "
+                        "snapshots to <name>_strip.png, instead")
     parser.add_argument("--gui", action="store_true", help="live in PyBullet's window, looping until closed or Ctrl-C")
     for flag in go1_env.SPRING_FLAGS:
         parser.add_argument("--" + flag.replace("_", "-"), type=float, help="this spring constant, not the file's")

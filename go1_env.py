@@ -82,7 +82,7 @@ HOME_Q = np.tile([0.0, math.pi / 4, -math.pi / 2], 4)  # (12,) homing pose [rad]
 TORQUE_LIMIT = [23.7, 23.7, 33.55] * 4  # (12,) motor torque clip [N m]: the authors' (the URDF's calf: 35.55)
 KP = {True: np.full(12, 75.0), False: np.tile([55.0, 60.0, 60.0], 4)}  # springs -> gains
 KD = np.tile([0.8, 1.0, 1.0], 4)  # both robots
-KP_LANDING, KD_LANDING = [60.0] * 12, [1.5] * 12  # softer landing PD (Sec. II-C; tunable)
+KP_LANDING, KD_LANDING = [60.0] * 12, [1.5] * 12  # softer landing PD (Sec. II-C)
 
 # --- observation (Sec. III-A) ------------------------------------------------------------------
 OBS_H, OBS_HDOT, OBS_THETA = 0, 1, 2

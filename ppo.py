@@ -2,9 +2,9 @@
 
 One network, two phases:
   1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller (policy
-     + 3 Hz filter + behaviour selector) does in the same state, in DAgger rounds (the network drives from round 2
-     on), with DART action noise where the recipe has it (bc_noise). The paper warm-starts with PPO on an imitation
-     reward (Sec. II-B-2); here that never left the standing pose, and after the cloning it cost height.
+     + 3 Hz filter + selector) does in the same state, in DAgger rounds (Ross et al. 2011: the network drives from
+     round 2 on), with DART noise (Laskey et al. 2017) on the actions where the recipe has it (bc_noise). PPO on the
+     paper's imitation reward (Sec. II-B-2) never left the standing pose here.
   2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV.
 The network sees the flight flag b (16-D observation) and acts alone: no selector, no filter.
 
@@ -13,7 +13,7 @@ PPO (Schulman et al. 2017) trains the policy of Eq. (2), a network NN(s), per up
     A_t = GAE(gamma, lambda), R_t = A_t + V(s_t)        an early end is a true end (V(s_T) = 0);
                                                         the time limit bootstraps with V(s_T)
     for epochs, for minibatches:  L = -min(rho A, clip(rho, 1 - eps, 1 + eps) A) + vf_coef (V - R)^2
-                                  rho = pi(a|s) / pi_old(a|s)
+                                  rho = pi(a|s) / pi_old(a|s); eps = clip, lambda = gae_lambda
 Every select_every updates the mean policy is scored on fixed episodes; policy.npz keeps the best one, and
 fine-tuning stops after `patience` scorings without a better score.
 
@@ -73,8 +73,8 @@ RECIPES = {
 PRIVILEGED = 3
 
 
-# Not in the recipes: PPO's own settings (Sec. IV-A: gamma 0.999, clip 0.1, [64, 64] networks, "batch size 4096"
-# read as rollout_steps, cut here in minibatches of 128).
+# Not in the recipes: PPO's own settings (Sec. IV-A: gamma 0.999, clip 0.1, [64, 64] networks; its "batch size 4096"
+# is the rollout, in minibatches of 128, as in the authors' configs, not SB3's minibatch size).
 PPO = dict(minibatch=128, epochs=10, gamma=0.999, gae_lambda=0.95, clip=0.1, vf_coef=0.5, max_grad_norm=0.5)
 DEFAULTS = common.RUN | dict(init="") | PPO
 HELP = dict(init="the stage-1 policy file to start from (required)")
@@ -97,18 +97,6 @@ class ActorCritic(nn.Module):
             self.actor[-1].weight.mul_(0.01)
             self.actor[-1].bias.zero_()
             self.critic[-1].weight.mul_(0.1)
-
-
-def numpy_weights(net):
-    """Layers of a Sequential MLP as [(W, b), ...] numpy arrays, for the workers and the policy file."""
-    return [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in net if isinstance(m, nn.Linear)]
-
-
-def save_policy(path, model, norm, task, robot, config):
-    """The actor's layers W0, b0, ..., its log std and the normaliser, in the format of stage 1's files."""
-    arrays = {f"{n}{i}": a for i, layer in enumerate(numpy_weights(model.actor)) for n, a in zip("Wb", layer)}
-    arrays |= {"log_std": model.log_std.detach().numpy().copy(), "obs_mean": norm.mean, "obs_std": norm.std}
-    go1_env.save_policy(path, arrays, 2, task, robot, config)
 
 
 class RunningNorm:
@@ -296,6 +284,18 @@ def learn(cfg, model, opt, parts, update):
     if not all(torch.isfinite(p).all() for p in model.parameters()):
         raise RuntimeError(f"the update made the network non-finite at update {update}; the last checkpoint is kept")
     return tuple(float(np.mean(x)) for x in zip(*losses))
+
+
+def numpy_weights(net):
+    """Layers of a Sequential MLP as [(W, b), ...] numpy arrays, for the workers and the policy file."""
+    return [(m.weight.detach().numpy().copy(), m.bias.detach().numpy().copy()) for m in net if isinstance(m, nn.Linear)]
+
+
+def save_policy(path, model, norm, task, robot, config):
+    """The actor's layers W0, b0, ..., its log std and the normaliser, in the format of stage 1's files."""
+    arrays = {f"{n}{i}": a for i, layer in enumerate(numpy_weights(model.actor)) for n, a in zip("Wb", layer)}
+    arrays |= {"log_std": model.log_std.detach().numpy().copy(), "obs_mean": norm.mean, "obs_std": norm.std}
+    go1_env.save_policy(path, arrays, 2, task, robot, config)
 
 
 def train(cfg):

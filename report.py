@@ -1,7 +1,6 @@
-"""Report: RESULTS.md and figures from a results folder written by run_all.sh. RESULTS.md: the paper's Table I beside
-the median [min, max] over training seeds, each seed's figures, the springs-over-rigid gain per seed, the targets, the
-randomised robots (Fig. 7), the training budgets; figures/: learning curves, trunk trajectories (Fig. 5) and the
-pronk's limit cycle (Fig. 6).
+"""RESULTS.md and figures/ from a results folder of run_all.sh: Table I beside the median [min, max] over training
+seeds, each seed, the springs-over-rigid gains, the targets, the randomised robots (Fig. 7), the budgets; learning
+curves, trunk trajectories (Fig. 5) and the pronk's limit cycle (Fig. 6).
 
     python report.py results     # reads results/<motion>/seed<k>/{eval_*.json, *_progress.csv}
 """
@@ -71,9 +70,7 @@ def acceptance(data):
     """The targets over seeds 1-3: rows (what, target, measured, met); met None where a seed's files are missing."""
     rows, metres, rate, median = [], (lambda v: f"{v:.3f} m"), (lambda v: f"{v:.0%}"), (lambda v: float(np.median(v)))
 
-    def check(what, target, values, limit, shown=metres, combine=min):
-        """values {seed: v}: the row compares combine(values) with limit as the target says (>=, <= or >);
-        unchecked unless seeds 1-3 are there."""
+    def check(what, target, values, limit, shown=metres, combine=min):  # combine(values) against limit; 3 seeds
         have = [values[s] for s in TARGET_SEEDS if values.get(s) is not None]
         value = combine(have) if have else None
         met = value is not None and {">=": value >= limit, "<=": value <= limit, ">": value > limit}[target.split()[0]]
@@ -120,15 +117,12 @@ def acceptance(data):
 
 def results_md(data):
     """RESULTS.md's tables."""
-    def table(caption, header, rows):
-        """A caption and a markdown table: header, the column names joined by " | "; rows, lists of cells."""
+    def table(caption, header, rows):  # header: the column names joined by " | "; rows: lists of cells
         return ["", caption, "", f"| {header} |", "|---" * (header.count("|") + 1) + "|",
                 *(f"| {' | '.join(map(str, row))} |" for row in rows)]
 
-    def evaluated(reports):
-        """'N episodes on seeds S-(S+N-1)' where the given evaluations agree on it, as their files record."""
-        runs = {(len(r["episodes"]), r["seed"]) for r in reports if r}
-        if len(runs) != 1:
+    def evaluated(reports):  # 'N episodes on seeds S-(S+N-1)' where the evaluation files agree on it
+        if len(runs := {(len(r["episodes"]), r["seed"]) for r in reports if r}) != 1:
             return "episodes (how many, and from which seed, each evaluation file records)"
         n, first = runs.pop()
         return f"{n} episodes on seeds {first}-{first + n - 1}"
@@ -226,14 +220,11 @@ def main(argv=None):
     parser.add_argument("--better-stage", action="store_true",
                         help="print the policy file of RESULTS_DIR (one seed's folder) that succeeds more often")
     args = parser.parse_args(argv)
-    if not os.path.isdir(args.results_dir):
-        parser.exit(2, f"report.py: error: {args.results_dir} is not a folder\n")
     if args.better_stage:  # stage 2 on a tie (max keeps the first of equals), '' where neither is evaluated
         rates = {name: ev["summary"]["success"]["mean"] for name in ("stage2", "stage1")
                  if (ev := load(os.path.join(args.results_dir, f"eval_{name}.json")))}
         return print(os.path.join(args.results_dir, f"{max(rates, key=rates.get)}.npz") if rates else "")
-    data = collect(args.results_dir)
-    if not data:
+    if not (data := collect(args.results_dir)):
         parser.exit(2, f"report.py: error: {args.results_dir} has no results (*/seed*/eval_stage*.json)\n")
     fig_dir = os.path.join(args.results_dir, "figures")
     os.makedirs(fig_dir, exist_ok=True)

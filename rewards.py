@@ -45,12 +45,12 @@ STAGE2 = {
                           a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
                           a_theta=4.2e-3, b_theta=26.0,  # r_theta = g_theta(theta) [rad]
                           m=0.25,  # end penalty -m h_bar on early termination
-                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Table IV: every step)
+                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
     "jump_forward": dict(a_h=0.02, h_min=0.45, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # Table IV: a_h 6.5e-3, h_min 0.29
                          k_d=1.52e-2, d_max=2.0,  # r_d = k_d clip(d, 0, d_max), d the travel [m] (Table IV: d_max 1.3)
                          a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                          b=0.025,  # end bonus b (h_bar + d_bar) without early termination
-                         d_until_landing=True),  # d held from the first touchdown on (Table IV: x - x0 to the end)
+                         d_until_landing=True),  # d held from the first touchdown on (Eq. (11): x - x0 to the end)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
     "pronk": dict(a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as Table IV's jump forward, a lower cap (chosen here)
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
@@ -81,6 +81,31 @@ def normalise(x, x_max):
 
 
 # --- stage 1: sparse end-of-episode rewards ------------------------------------------------------
+def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
+                  max_z=0.0, back_pitch=0.0, landed=False, c=None):
+    """Sparse stage-1 reward at the episode's end: (total, terms); c: the constants (default STAGE1[task]). The
+    episode's largest: rise of the trunk over its start (h_bar) [m], |pitch| [rad], |x - x0| (jump in place's d) and
+    x - x0 (jump forward's d_bar) [m]; early: ended by early termination. Pronk: apex rise and distance per counted
+    jump [m], t_n = time / time limit; back-flip: max z [m], largest backward rotation [rad], landed: it succeeded."""
+    c = STAGE1[task] if c is None else c
+    if task == "pronk":
+        terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
+    elif task == "backflip":
+        terms = stage1_reward_backflip(max_z, back_pitch, early, landed, c)
+    else:  # the jumps: r_end = [g_theta(theta_bar) + r_d + c_h] h_n; r_bonus = b x, or -(q + m x) if early
+        h_n = normalise(rise, c["h_max"])
+        if task == "jump_in_place":  # Eq. (6): r_d = g_d(d), x = h_n. Not in the paper: the drift enters the kernel
+            # in metres, as the authors' code did, because Table III gives no d_max for jumping in place.
+            r_d, x = gauss_kernel(drift, c["a_d"], c["b_d"]), h_n
+        else:  # Eq. (7): r_d = c_d d_n, x = h_n + d_n
+            d_n = normalise(forward, c["d_max"])
+            r_d, x = c["c_d"] * d_n, h_n + d_n
+        terms = {"r_end": (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + r_d + c["c_h"]) * h_n,
+                 "r_bonus": -(c["q"] + c["m"] * x) if early else c["b"] * x}
+    return sum(terms.values()), terms
+
+
+# --- Appendix B: the pronk's and the back-flip's stage-1 rewards ---------------------------------
 def p_single_jump(apex_rise, distance, c):
     """Eq. (13): p_sj = w_h h_n + w_d d_n for one jump (Appendix B-1)."""
     return c["w_h"] * normalise(apex_rise, c["h_max"]) + c["w_d"] * normalise(distance, c["d_max"])
@@ -114,30 +139,6 @@ def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
     paid = not early and (landed or not c.get("b_landed_only"))
     return {"r_h": c["w_h"] * h, "r_theta": c["w_theta"] * theta_n, "r_h_theta": c["w_h_theta"] * h * theta_n,
             "r_bonus": c["b"] if paid else 0.0}
-
-
-def stage1_reward(task, rise, theta_bar, drift, forward, early, apex_rises=(), jump_distances=(), t_n=1.0,
-                  max_z=0.0, back_pitch=0.0, landed=False, c=None):
-    """Sparse stage-1 reward at the episode's end: (total, terms); c: the constants (default STAGE1[task]). The
-    episode's largest: rise of the trunk over its start (h_bar) [m], |pitch| [rad], |x - x0| (jump in place's d) and
-    x - x0 (jump forward's d_bar) [m]; early: ended by early termination. Pronk: apex rise and distance per counted
-    jump [m], t_n = time / time limit; back-flip: max z [m], largest backward rotation [rad], landed: it succeeded."""
-    c = STAGE1[task] if c is None else c
-    if task == "pronk":
-        terms = stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c)
-    elif task == "backflip":
-        terms = stage1_reward_backflip(max_z, back_pitch, early, landed, c)
-    else:  # the jumps: r_end = [g_theta(theta_bar) + r_d + c_h] h_n; r_bonus = b x, or -(q + m x) if early
-        h_n = normalise(rise, c["h_max"])
-        if task == "jump_in_place":  # Eq. (6): r_d = g_d(d), x = h_n. Not in the paper: the drift enters the kernel
-            # in metres, as the authors' code did, because Table III gives no d_max for jumping in place.
-            r_d, x = gauss_kernel(drift, c["a_d"], c["b_d"]), h_n
-        else:  # Eq. (7): r_d = c_d d_n, x = h_n + d_n
-            d_n = normalise(forward, c["d_max"])
-            r_d, x = c["c_d"] * d_n, h_n + d_n
-        terms = {"r_end": (gauss_kernel(theta_bar, c["a_theta"], c["b_theta"]) + r_d + c["c_h"]) * h_n,
-                 "r_bonus": -(c["q"] + c["m"] * x) if early else c["b"] * x}
-    return sum(terms.values()), terms
 
 
 # --- stage 2: dense per-step rewards (Eq. (8)-(12)) ----------------------------------------------
@@ -175,19 +176,6 @@ def r_theta(theta, c):
     return kernel(theta, c["a_theta"], c["b_theta"])
 
 
-def r_p(energy, c):
-    """Eq. (15): g_p(E), little motor energy [J] per step (Appendix B-1)."""
-    return kernel(energy, c["a_p"], c["b_p"])
-
-
-def r_j(p_jumps, c):
-    """Eq. (15): w_j p_avg [g_s(S(p_j)) + l_j], paid when a jump lands; w_j = 0 if that jump is below `good`.
-    g_s is taken as the identity on S in [0, 1] (the paper gives no constants): even jumps pay more."""
-    if not p_jumps or p_jumps[-1] < c["good"]:
-        return 0.0
-    return c["w_j"] * float(np.mean(p_jumps)) * (jump_entropy(p_jumps) + c["l_j"])
-
-
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
     """Dense stage-2 reward of one policy step: (total, terms), Eq. (8); c: the constants (default STAGE2[task]).
@@ -209,3 +197,17 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
     else:  # Eq. (12): the end bonus b (h_bar + d_bar) without early termination
         terms |= {"r_d": r_d_jf(forward, c), "r_bonus": c["b"] * (h_bar + d_bar) if done and not early else 0.0}
     return sum(terms.values()), terms
+
+
+# --- Appendix B-1: the pronk's stage-2 terms -----------------------------------------------------
+def r_p(energy, c):
+    """Eq. (15): g_p(E), little motor energy [J] per step (Appendix B-1)."""
+    return kernel(energy, c["a_p"], c["b_p"])
+
+
+def r_j(p_jumps, c):
+    """Eq. (15): w_j p_avg [g_s(S(p_j)) + l_j], paid when a jump lands; w_j = 0 if that jump is below `good`.
+    g_s is taken as the identity on S in [0, 1] (the paper gives no constants): even jumps pay more."""
+    if not p_jumps or p_jumps[-1] < c["good"]:
+        return 0.0
+    return c["w_j"] * float(np.mean(p_jumps)) * (jump_entropy(p_jumps) + c["l_j"])

@@ -3,7 +3,7 @@
 # evaluations and the report. `bash run_all.sh quick` (or QUICK=1): the classroom run, jump in place
 # with both robots on smaller budgets; `bash run_all.sh exercises`: exercises.sh. Variables (README):
 # SEEDS="1 2 3", MOTIONS (names as in results/), STAGES="stage1 stage2 rand eval report", SMOKE=1 (tiny
-# budgets), DRY_RUN=1 (print the training commands only), RUN (runs/<date> by default), RESULTS_DIR
+# budgets), DRY_RUN=1 (print the training commands only), RUN (runs/<date>_<time> by default), RESULTS_DIR
 # ($RUN/results), SLOTS (runs at a time, one per core). The same RUN continues a killed chain.
 set -euo pipefail
 cd "$(dirname "$0")"
@@ -139,8 +139,8 @@ if want report; then
   for name in $(ls "$RESULTS_DIR" 2>/dev/null); do
     d="$RESULTS_DIR/$name/seed${seeds[0]}" && motion "$name" && [ -d "$d" ] || continue
     f=$(python report.py --better-stage "$d")
-    [ -z "$f" ] || launch "$RUN/eval/${name}_gif.log" python evaluate.py "$f" --seed 1000 \
-      --gif "$RESULTS_DIR/figures/${name}.gif" --strip "$RESULTS_DIR/figures/${name}_strip.png"
+    [ -z "$f" ] || launch "$RUN/eval/${name}_gif.log" \
+      python evaluate.py "$f" --seed 1000 --gif "$RESULTS_DIR/figures/${name}.gif"
   done
   wait_runs
   if [ "$DRY_RUN" != 1 ]; then python report.py "$RESULTS_DIR"; fi

@@ -1,4 +1,4 @@
-"""Parallel springs on the Go1's sagittal joints (paper Appendix A), pure numpy.
+"""Parallel springs on the Go1's sagittal joints (paper Appendix A), plain Python and numpy.
 
 A spring sits beside each thigh and calf motor and acts on the *measured* joint angle, tau_s = -k (q - q0) - c qdot
 (not in the paper, whose k (q_ref - q0) + c qdot_ref takes the commanded angle and the opposite sign, because a

@@ -849,7 +849,7 @@ def test_run_all_smoke(tmp_path):
         for f in ("stage1.npz", "stage2.npz", "eval_stage1.json", "eval_stage2.json", "stage1_progress.csv",
                   "stage2_progress.csv", "stage1_config.json", "stage2_config.json"):
             assert (res / name / "seed1" / f).is_file(), f"{name}/seed1/{f} missing"
-        assert (res / "figures" / f"{name}.gif").is_file()
+        assert (res / "figures" / f"{name}.gif").is_file() and (res / "figures" / f"{name}_strip.png").is_file()
         assert (res / "figures" / f"learning_{name}.png").is_file()
     for name in ("jump_in_place_springs", "jump_forward_springs", "jump_in_place_springs_rand"):
         assert (res / name / "seed1" / "eval_stage2_rand.json").is_file()
