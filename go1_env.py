@@ -103,6 +103,7 @@ CALF_RANGE = {True: (-2.5, -0.95), False: (-2.12, -0.95)}  # springs let the rob
 MIN_HEIGHT = 0.10  # [m]
 MIN_UPRIGHT = 0.85  # trunk z-axis . world z
 MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
+FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
 BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a successful back-flip
 # not in the paper: a jump's trunk must also rise, because a fast crouch lifts all four feet for
 # more than 50 ms while the trunk falls, and would count (and set "distance")
@@ -445,7 +446,6 @@ class Go1Env:
 # --- stage-1 controller (Sec. II-C): filter, behaviour selector --------------------------------
 BUTTER_B = np.array([0.0078202, 0.0156404, 0.0078202])  # 2nd-order Butterworth, 3 Hz at 100 Hz
 BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
-FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
 BACKFLIP_TUCK = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])  # thighs up, calves folded
 # [rad] backward rotation that ends the tuck. Not the authors' 5 pi / 8 (1.96 rad), because with it ARS found a flip
 # that over-rotated onto a knee in 10 of 20 episodes; untucked at 1.2 rad, the turn slows sooner and lands (NOTES.md)
