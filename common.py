@@ -23,9 +23,7 @@ HELP = dict(robot="springs | rigid", seed="seeds the whole run", obs_noise="whit
             "<seed>", resume="continue the run folder's run", overwrite="replace the run folder's files")
 
 
-class OneLineParser(argparse.ArgumentParser):
-    """argparse whose errors are one line (the usage block stays for --help)."""
-
+class OneLineParser(argparse.ArgumentParser):  # errors in one line (the usage block stays for --help)
     def error(self, message):
         self.exit(2, f"{self.prog}: error: {message} (--help lists the flags)\n")
 
@@ -51,6 +49,8 @@ def settings(defaults, recipes, flags, argv=(), description="", help_=None, **gi
         parser.add_argument("--" + name.replace("_", "-"), default=value, help=text, **kind)
     parser.add_argument("--set", default="", metavar="KEY=VALUE,...", help=f"change settings of the task's recipe "
                         f"(RECIPES in the script) for this run, and config.json records them: {keys}")
+    if unknown := sorted(set(given) - set(first)):  # config(...) called from code
+        raise ValueError(f"unknown setting {unknown[0]!r}; the settings are {', '.join(first)}")
     args = vars(parser.parse_args(argv)) | given
     for item in filter(None, args.pop("set").split(",")):
         key, _, text = (s.strip() for s in item.partition("="))
@@ -142,9 +142,8 @@ def check_output(path):
 
 
 def start_run(cfg, stage, checkpoint, **extra):
-    """The run folder (--run-dir, or <out>/<task>_<robot>_stage<n>_seed<seed>) ready -> (folder, its config: cfg but
-    HOW_STARTED, then extra; True if a checkpoint is resumed). --resume continues a run under its settings, from the
-    start if it has no checkpoint yet; an existing run is refused unless --overwrite, which replaces our files."""
+    """Ready the run folder (--run-dir or <out>/<task>_<robot>_stage<n>_seed<seed>) -> (it, its config: cfg less
+    HOW_STARTED, plus extra; resuming?). An existing run needs --resume (same settings) or --overwrite (our files)."""
     run_dir = cfg.run_dir or os.path.join(cfg.out, f"{cfg.task}_{cfg.robot}_stage{stage}_seed{cfg.seed}")
     config = {k: v for k, v in vars(cfg).items() if k not in HOW_STARTED} | dict(run_dir=run_dir, stage=stage) | extra
     if os.path.isfile(run_dir):

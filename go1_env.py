@@ -203,18 +203,18 @@ class Go1Env:
         self.plane = p.loadURDF("plane.urdf")
         p.changeDynamics(self.plane, -1, lateralFriction=1.0 if rand is None else rand["friction"])
         self.robot_id = robot = self._load_robot(rand)
-        self.rand, self.springs = rand, Springs(self.spring_params)  # a drawn robot's springs: below
+        scale = (1.0, 1.0) if rand is None else (rand["spring_k_scale"], rand["spring_c_scale"])  # k, c
+        self.rand, self.springs = rand, Springs(self.spring_params.scaled(*scale))
         names = {p.getJointInfo(robot, j)[1].decode(): j for j in range(p.getNumJoints(robot))}
         links = {p.getJointInfo(robot, j)[12].decode(): j for j in range(p.getNumJoints(robot))}
         self.joint_ids = [names[n] for n in JOINT_NAMES]
         self.foot_slot = {links[n]: i for i, n in enumerate(FOOT_NAMES)}  # foot link -> its place in foot_forces
         for link in range(-1, p.getNumJoints(robot)):
             p.changeDynamics(robot, link, lateralFriction=1.0)
-        if rand is not None:  # the drawn leg masses and springs (the payload came with the robot)
+        if rand is not None:  # the drawn leg masses (the payload came with the robot)
             for link, scale in zip(range(p.getNumJoints(robot)), rand["leg_mass_scale"]):
                 mass, _, inertia = p.getDynamicsInfo(robot, link)[:3]
                 p.changeDynamics(robot, link, mass=mass * scale, localInertiaDiagonal=[i * scale for i in inertia])
-            self.springs = Springs(self.spring_params.scaled(rand["spring_k_scale"], rand["spring_c_scale"]))
         p.setJointMotorControlArray(robot, self.joint_ids, p.VELOCITY_CONTROL, forces=[0.0] * 12)  # motors off
         # the 1 kHz calls, bound once with their arguments (vectorised joint calls: measured faster)
         self._joint_states = functools.partial(p.getJointStates, robot, self.joint_ids)
