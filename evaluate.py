@@ -123,8 +123,7 @@ def render_gif(path, policy_path, seed=1000, springs=None):
 def watch(policy_path, seed=1000, springs=None):
     """Episodes (seeds seed, seed+1, ...) in the PyBullet window in real time until it is closed or Ctrl-C."""
     if sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
-        raise RuntimeError("--gui needs a display (DISPLAY is not set); on a machine without one, "
-                           "render a GIF with --gif instead")
+        raise RuntimeError("--gui needs a display (DISPLAY is not set); without one, use --gif instead")
     _, env, controller = policy_env(policy_path, springs, render=True)
     (p := env.p).configureDebugVisualizer(p.COV_ENABLE_GUI, 0)
 
@@ -191,8 +190,7 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=1000, help="first evaluation seed")
     parser.add_argument("--json", default="", help="write the report here")
     parser.add_argument("--randomize", action="store_true", help="a randomised robot every episode (Table II)")
-    parser.add_argument("--gif", default="", help="render one episode (seed --seed) to this GIF and a strip of six "
-                        "snapshots to <name>_strip.png, instead")
+    parser.add_argument("--gif", default="", help="one episode to this GIF, six snapshots to <name>_strip.png")
     parser.add_argument("--gui", action="store_true", help="live in PyBullet's window, looping until closed or Ctrl-C")
     for flag in go1_env.SPRING_FLAGS:
         parser.add_argument("--" + flag.replace("_", "-"), type=float, help="this spring constant, not the file's")

@@ -80,8 +80,7 @@ def acceptance(data):
     def gain(pairs):  # springs over rigid, the ratio of the medians over seeds
         springs, rigid = (median([p[i] for p in pairs]) for i in (0, 1))
         return springs / rigid - 1 if rigid > 0 else None
-    for task, key, floors, least in (("jump_in_place", "max_height", (1.15, 1.00), 0.10),
-                                     ("jump_forward", "distance", (1.20, 1.00), 0.15)):
+    for (task, key), floors, least in zip(JUMPS, ((1.15, 1.00), (1.20, 1.00)), (0.10, 0.15)):
         word, stage2 = key.replace("_", " "), {}
         for robot, floor in zip(("springs", "rigid"), floors):
             name = f"{task}_{robot}"
@@ -216,14 +215,18 @@ def figures(data):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description="Write RESULTS.md and figures from a results folder.")
-    parser.add_argument("results_dir")
-    parser.add_argument("--better-stage", action="store_true",
-                        help="print the policy file of RESULTS_DIR (one seed's folder) that succeeds more often")
+    parser.add_argument("results_dir", nargs="+", help="the results folder (with --better-stage: seed folders)")
+    parser.add_argument("--better-stage", action="store_true", help="print each seed folder's more successful policy")
     args = parser.parse_args(argv)
     if args.better_stage:  # stage 2 on a tie (max keeps the first of equals), '' where neither is evaluated
-        rates = {name: ev["summary"]["success"]["mean"] for name in ("stage2", "stage1")
-                 if (ev := load(os.path.join(args.results_dir, f"eval_{name}.json")))}
-        return print(os.path.join(args.results_dir, f"{max(rates, key=rates.get)}.npz") if rates else "")
+        for folder in args.results_dir:
+            rates = {name: ev["summary"]["success"]["mean"] for name in ("stage2", "stage1")
+                     if (ev := load(os.path.join(folder, f"eval_{name}.json")))}
+            print(os.path.join(folder, f"{max(rates, key=rates.get)}.npz") if rates else "")
+        return
+    if len(args.results_dir) > 1:
+        parser.exit(2, "report.py: error: give one results folder (several seed folders only with --better-stage)\n")
+    args.results_dir = args.results_dir[0]
     if not (data := collect(args.results_dir)):
         parser.exit(2, f"report.py: error: {args.results_dir} has no results (*/seed*/eval_stage*.json)\n")
     fig_dir = os.path.join(args.results_dir, "figures")

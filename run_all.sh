@@ -55,7 +55,7 @@ launch() {  # launch LOG CMD...: CMD in a free slot, its output in LOG, then "${
   local log=$1; shift
   echo "+ $* > $log &"
   [ "$DRY_RUN" = 1 ] && return
-  reap; while [ ${#pids[@]} -ge "$SLOTS" ]; do sleep 1; reap; done
+  reap; while [ ${#pids[@]} -ge "$SLOTS" ]; do sleep 0.1; reap; done
   (
     "$@" > "$log" 2>&1 & child=$!
     trap 'kill $child 2>/dev/null; exit 143' TERM
@@ -136,12 +136,12 @@ fi
 # --- report: RESULTS.md, figures, and a GIF per motion of its first seed's better stage ------------
 if want report; then
   [ "$DRY_RUN" = 1 ] || mkdir -p "$RESULTS_DIR/figures"
-  for name in $(ls "$RESULTS_DIR" 2>/dev/null); do
-    d="$RESULTS_DIR/$name/seed${seeds[0]}" && motion "$name" && [ -d "$d" ] || continue
-    f=$(python report.py --better-stage "$d")
-    [ -z "$f" ] || launch "$RUN/eval/${name}_gif.log" \
-      python evaluate.py "$f" --seed 1000 --gif "$RESULTS_DIR/figures/${name}.gif"
-  done
+  names=() dirs=() files=()
+  for name in $(ls "$RESULTS_DIR" 2>/dev/null); do d="$RESULTS_DIR/$name/seed${seeds[0]}"
+    if motion "$name" && [ -d "$d" ]; then names+=("$name") dirs+=("$d"); fi; done
+  [ ${#dirs[@]} = 0 ] || { better=$(python report.py --better-stage "${dirs[@]}"); mapfile -t files <<< "$better"; }
+  for i in "${!files[@]}"; do [ -z "${files[i]}" ] || launch "$RUN/eval/${names[i]}_gif.log" \
+    python evaluate.py "${files[i]}" --seed 1000 --gif "$RESULTS_DIR/figures/${names[i]}.gif"; done
   wait_runs
   if [ "$DRY_RUN" != 1 ]; then python report.py "$RESULTS_DIR"; fi
   took report

@@ -508,7 +508,8 @@ def test_behaviour_selector_phases():
 
 def _ars_args(tmp_path, *extra):
     return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2", "--n-top", "1",
-            "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--run-dir", str(tmp_path), *extra]
+            "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--select-episodes", "2", "--run-dir", str(tmp_path),
+            *extra]
 
 
 def _progress(run_dir):
@@ -612,6 +613,21 @@ def _stage1_file(path, task="jump_in_place", robot="springs"):
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
     go1_env.save_policy(str(path), params, 1, task, robot, {"spring_params": go1_env.robot_config(SpringParams() if robot == "springs" else None)})
     return str(path)
+
+
+def _ppo_main(capsys, *args):
+    """ppo.py's command line run in this process (no interpreter to start): its exit code and stderr.
+    The command line itself, as a process, is tested by the bad-path and resume tests."""
+    import signal
+    import ppo
+    handler = signal.getsignal(signal.SIGTERM)
+    capsys.readouterr()
+    try:
+        with pytest.raises(SystemExit) as e:  # an error is one line and exit code 2; a traceback fails the test
+            ppo.main(_cli("ppo.py", [str(a) for a in args]))
+    finally:
+        signal.signal(signal.SIGTERM, handler)
+    return e.value.code, capsys.readouterr().err
 
 
 def _ppo(init):
@@ -794,7 +810,7 @@ def test_ppo_normaliser_after_a_cloning_is_the_clones(tmp_path, clone):
 
 
 @pytest.mark.parametrize("case", ["task", "robot", "missing", "junk", "stage2_as_init"])
-def test_ppo_rejects_wrong_init(tmp_path, case):
+def test_ppo_rejects_wrong_init(tmp_path, capsys, case):
     if case == "task":
         init = _stage1_file(tmp_path / "s1.npz", task="jump_forward")
     elif case == "robot":
@@ -808,9 +824,8 @@ def test_ppo_rejects_wrong_init(tmp_path, case):
         import ppo
         init = str(tmp_path / "s2.npz")
         ppo.save_policy(init, ppo.ActorCritic(), ppo.RunningNorm(16), "jump_in_place", "springs", {})
-    out = run_script(*_ppo(init), "--run-dir", str(tmp_path / "run"))
-    assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert len(out.stderr.strip().splitlines()) == 1
+    code, err = _ppo_main(capsys, *_ppo(init)[1:], "--run-dir", tmp_path / "run")
+    assert code == 2 and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
 
 
@@ -1052,7 +1067,7 @@ def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
     import signal
     import time as _time
     flags = ["ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1", "--eval-episodes", "0",
-             "--max-env-steps", "4000", "--restarts", "3", "--restart-frac", "0.15"]
+             "--max-env-steps", "4000", "--restarts", "3", "--restart-frac", "0.15", "--select-episodes", "2"]
     whole = tmp_path / "whole"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
     cut = tmp_path / "cut"
@@ -1078,7 +1093,8 @@ def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
 
 
 def test_ars_same_seed_same_curve_any_worker_count(tmp_path):
-    flags = ["ars.py", "--n-directions", "3", "--n-top", "2", "--eval-episodes", "1", "--max-env-steps", "2500"]
+    flags = ["ars.py", "--n-directions", "3", "--n-top", "2", "--eval-episodes", "1", "--max-env-steps", "2500",
+             "--select-episodes", "2"]
     for w in ("1", "2"):
         assert run_script(*flags, "--workers", w, "--run-dir", str(tmp_path / w)).returncode == 0
     keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return", "max_height"]
@@ -1135,11 +1151,10 @@ def test_failing_or_dead_worker_stops_the_run():
     (["--set", "bc_select=maybe"], "takes true or false"),
     (["--set", "lr=fast"], "takes a number"),
 ])
-def test_ppo_bad_input(tmp_path, flags, message):
+def test_ppo_bad_input(tmp_path, capsys, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
-    out = run_script(*_ppo(init), "--run-dir", str(tmp_path / "run"), *flags)
-    assert out.returncode == 2 and message in out.stderr and "Traceback" not in out.stderr
-    assert len(out.stderr.strip().splitlines()) == 1
+    code, err = _ppo_main(capsys, *_ppo(init)[1:], "--run-dir", tmp_path / "run", *flags)
+    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
 
 
@@ -1497,8 +1512,8 @@ def test_ars_non_finite_update_stops_and_keeps_checkpoint(tmp_path):
 
 
 def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
-    # run_all.sh ends some runs right after the iterate they keep: that is only the same result if
-    # the budget does nothing but stop the run (no schedule, no seed depends on it)
+    # a budget only stops a run: no step-size schedule and no seed depends on it (with restarts, each
+    # restart's share is restart_frac of the budget, so this test runs one search)
     import csv
     keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return", "select_return"]
     rows = {}
@@ -1852,8 +1867,8 @@ def test_gui_without_a_display_is_a_one_line_error():
     out = subprocess.run([sys.executable, "evaluate.py", os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz"),
                           "--gui"], cwd=HERE, env=env, capture_output=True, text=True, timeout=60)
     assert out.returncode == 2
-    assert out.stderr.strip().splitlines() == ["evaluate.py: error: --gui needs a display (DISPLAY is not set); on a "
-                                               "machine without one, render a GIF with --gif instead"]
+    assert out.stderr.strip().splitlines() == ["evaluate.py: error: --gui needs a display (DISPLAY is not set); "
+                                               "without one, use --gif instead"]
 
 
 def test_compare_reports_medians_and_paired_differences():
