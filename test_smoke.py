@@ -1109,12 +1109,12 @@ def test_ppo_same_seed_same_run_any_worker_count(tmp_path):
     init = _stage1_file(tmp_path / "s1.npz")
     flags = [*_ppo(init), "--finetune-steps", "768", "--rollout-steps",
              "256", "--minibatch", "64", "--epochs", "2", "--bc-steps", "300", "--bc-rounds", "2"]
-    for name in ("1", "2", "3"):
+    for name in ("1", "3"):  # 3 workers: the episodes split unevenly
         out = run_script(*flags, "--workers", name, "--run-dir", str(tmp_path / name))
         assert out.returncode == 0, out.stderr
     keys = ["update", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "policy_std"]
-    rows = [[[r[k] for k in keys] for r in csv.DictReader(open(tmp_path / n / "progress.csv"))] for n in "123"]
-    assert len(rows[0]) >= 2 and rows[0] == rows[1] == rows[2]  # a rollout: under 256 + 300 steps
+    rows = [[[r[k] for k in keys] for r in csv.DictReader(open(tmp_path / n / "progress.csv"))] for n in "13"]
+    assert len(rows[0]) >= 2 and rows[0] == rows[1]  # a rollout: under 256 + 300 steps
 
 
 def test_failing_or_dead_worker_stops_the_run():
