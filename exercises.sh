@@ -21,11 +21,14 @@ if [ "${SMOKE:-0}" = 1 ]; then
 fi
 
 jobs=() compares=() needs=() group=() names=() dones=()  # the runs to train; per exercise its comparison
+declare -A made=()  # a run's arguments -> its folder: a setting that two exercises share is trained once
 setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting on every seed (@SEED@ in the arguments: the seed)
-  local ex=$1 label=$2 seed dir cmd q; shift 2
+  local ex=$1 label=$2 seed dir cmd q key; shift 2
   mkdir -p "$RUN/$ex"
   for seed in $SEEDS; do
-    dir="$RUN/$ex/${label// /_}_seed$seed"
+    key=$(printf '%q ' "${@//@SEED@/$seed}" --seed "$seed") dir="$RUN/$ex/${label// /_}_seed$seed"
+    if [ -n "${made[$key]-}" ]; then group+=("${made[$key]}/policy.npz") dones+=("${made[$key]}/done"); continue; fi
+    made[$key]=$dir
     cmd=$(printf '%q ' python "${@//@SEED@/$seed}" --seed "$seed" --workers 1 --run-dir "$dir" --resume)
     group+=("$dir/policy.npz") dones+=("$dir/done") q=$(printf %q "$dir")
     [ "$(cat "$dir/done" 2>/dev/null)" != "$cmd" ] || continue  # done, with these settings
@@ -50,16 +53,16 @@ for ex in $EXERCISES; do
       for k in 15 30 45; do setting $ex "k_calf $k" ars.py --task jump_in_place --k-calf $k --set $S1; done
       compare $ex ;;
     policy)  # Sec. IV-B: stage 1's linear policy against a network with one hidden layer of 64 tanh units
-      setting $ex linear ars.py --task jump_in_place --set $S1
+      setting $ex linear ars.py --task jump_in_place --robot springs --set $S1
       setting $ex "64 tanh units" ars.py --task jump_in_place --set "$S1,hidden=64"
       compare $ex ;;
     stage1_controller)  # Sec. II-C: the stage-1 policy without its 3 Hz filter, or without the behaviour selector
-      setting $ex "filter and selector" ars.py --task jump_in_place --set $S1
+      setting $ex "filter and selector" ars.py --task jump_in_place --robot springs --set $S1
       setting $ex "no filter" ars.py --task jump_in_place --set "$S1,low_pass=false"
       setting $ex "no selector" ars.py --task jump_in_place --set "$S1,selector=false"
       compare $ex ;;
     randomised)  # Fig. 7: trained on the nominal robot or on random ones (Table II), both tried on random ones
-      setting $ex nominal ars.py --task jump_in_place --set $S1
+      setting $ex nominal ars.py --task jump_in_place --robot springs --set $S1
       setting $ex randomised ars.py --task jump_in_place --randomize --set $S1
       compare $ex --randomize ;;
     warm_start)  # stage 2 with and without the behaviour cloning, from the committed stage-1 files
