@@ -508,8 +508,8 @@ def test_behaviour_selector_phases():
 
 def _ars_args(tmp_path, *extra):
     return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2", "--n-top", "1",
-            "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--select-episodes", "2", "--run-dir", str(tmp_path),
-            *extra]
+            "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--select-episodes", "2",
+            "--run-dir", str(tmp_path), *extra]
 
 
 def _progress(run_dir):
@@ -825,7 +825,7 @@ def test_ppo_rejects_wrong_init(tmp_path, capsys, case):
         init = str(tmp_path / "s2.npz")
         ppo.save_policy(init, ppo.ActorCritic(), ppo.RunningNorm(16), "jump_in_place", "springs", {})
     code, err = _ppo_main(capsys, *_ppo(init)[1:], "--run-dir", tmp_path / "run")
-    assert code == 2 and len(err.strip().splitlines()) == 1
+    assert code == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
 
 
@@ -1158,7 +1158,7 @@ def test_failing_or_dead_worker_stops_the_run():
 def test_ppo_bad_input(tmp_path, capsys, flags, message):
     init = _stage1_file(tmp_path / "s1.npz")
     code, err = _ppo_main(capsys, *_ppo(init)[1:], "--run-dir", tmp_path / "run", *flags)
-    assert code == 2 and message in err and len(err.strip().splitlines()) == 1
+    assert code == 2 and message in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "run").exists()
 
 
