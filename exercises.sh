@@ -50,7 +50,9 @@ for ex in $EXERCISES; do
       for robot in springs rigid; do setting $ex "$robot" ars.py --task jump_in_place --robot $robot --set $S1; done
       compare $ex ;;
     calf_stiffness)  # the calf spring's k against the jump's height (springs.py: 30 N m/rad)
-      for k in 15 30 45; do setting $ex "k_calf $k" ars.py --task jump_in_place --k-calf $k --set $S1; done
+      setting $ex "k_calf 15" ars.py --task jump_in_place --k-calf 15 --set $S1
+      setting $ex "k_calf 30" ars.py --task jump_in_place --robot springs --set $S1  # springs.py's k: the springs run
+      setting $ex "k_calf 45" ars.py --task jump_in_place --k-calf 45 --set $S1
       compare $ex ;;
     policy)  # Sec. IV-B: stage 1's linear policy against a network with one hidden layer of 64 tanh units
       setting $ex linear ars.py --task jump_in_place --robot springs --set $S1

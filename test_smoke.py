@@ -918,10 +918,11 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
              "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"],
              "reward_gaming": ["to the landing", "to the end"]}
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(names)
-    assert "13 runs to train" in out.stdout  # 16 settings; the springs robot on the recipe, in 4 of them, once
+    assert "12 runs to train" in out.stdout  # 16 settings; the springs robot on the recipe, in 5 of them, once
     files = {name: {g["label"]: g["files"] for g in json.load(open(tmp_path / "out" / name / "compare.json"))["groups"]}
              for name in names}
     assert files["policy"]["linear"] == files["stage1_controller"]["filter and selector"] == files["springs"]["springs"]
+    assert files["calf_stiffness"]["k_calf 30"] == files["springs"]["springs"]  # springs.py's own k_calf
     for name, labels in names.items():
         saved = json.load(open(tmp_path / "out" / name / "compare.json"))
         assert [g["label"] for g in saved["groups"]] == labels and saved["randomize"] == (name == "randomised")
