@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The exercises of EXERCISES.md; `bash run_all.sh exercises` runs them. Each trains its settings on training
 # seeds 1-3, with the task's recipe on a smaller budget, then compares them with `evaluate.py --compare` into
-# results/exercises/<name>/compare.json and compare.png. Variables: EXERCISES (names, default all), SEEDS,
+# results/exercises/<name>/: compare.json, compare.png and the policies compared (<setting>_seed<k>.npz). Variables: EXERCISES (names, default all), SEEDS,
 # SMOKE=1 (tiny budgets, in runs/exercises_smoke), RUN (runs/exercises: the same RUN continues a killed run, and
 # a run finished with the same settings is not trained again), OUT, SLOTS (runs at a time, one per core).
 set -euo pipefail
@@ -20,17 +20,19 @@ if [ "${SMOKE:-0}" = 1 ]; then
   S2=bc_steps=400,bc_rounds=2,finetune_steps=1024,rollout_steps=512,select_episodes=1
 fi
 
-jobs=() compares=() needs=() group=() names=() dones=()  # the runs to train; per exercise its comparison
+jobs=() compares=() needs=() group=() names=() dones=() copies=()  # the runs to train; per exercise its comparison
 declare -A made=()  # a run's arguments -> its folder: a setting that two exercises share is trained once
 setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting on every seed (@SEED@ in the arguments: the seed)
   local ex=$1 label=$2 seed dir cmd q key; shift 2
   mkdir -p "$RUN/$ex"
   for seed in $SEEDS; do
     key=$(printf '%q ' "${@//@SEED@/$seed}" --seed "$seed") dir="$RUN/$ex/${label// /_}_seed$seed"
-    if [ -n "${made[$key]-}" ]; then group+=("${made[$key]}/policy.npz") dones+=("${made[$key]}/done"); continue; fi
+    kept="$OUT/$ex/${label// /_}_seed$seed.npz"  # the policy compared, committed with the comparison
+    group+=("$kept") copies+=("$(printf 'cp %q %q' "${made[$key]-$dir}/policy.npz" "$kept")")
+    if [ -n "${made[$key]-}" ]; then dones+=("${made[$key]}/done"); continue; fi
     made[$key]=$dir
     cmd=$(printf '%q ' python "${@//@SEED@/$seed}" --seed "$seed" --workers 1 --run-dir "$dir" --resume)
-    group+=("$dir/policy.npz") dones+=("$dir/done") q=$(printf %q "$dir")
+    dones+=("$dir/done") q=$(printf %q "$dir")
     [ "$(cat "$dir/done" 2>/dev/null)" != "$cmd" ] || continue  # done, with these settings
     jobs+=("rm -f $q/done; $cmd >> $q.log 2>&1 && echo $(printf %q "$cmd") > $q/done || echo '! failed:' $q.log")
   done
@@ -40,9 +42,9 @@ compare() {  # compare EXERCISE [evaluate.py flags]: the exercise's settings sid
   local ex=$1 groups=() i n=$(echo $SEEDS | wc -w); shift
   for ((i = 0; i < ${#group[@]}; i += n)); do groups+=("$(IFS=,; echo "${group[*]:i:n}")"); done
   mkdir -p "$OUT/$ex"
-  compares+=("$(printf '%q ' python evaluate.py --compare "${groups[@]}" --labels "$(IFS=,; echo "${names[*]}")" \
+  compares+=("$(IFS=';'; echo "${copies[*]}"); $(printf '%q ' python evaluate.py --compare "${groups[@]}" --labels "$(IFS=,; echo "${names[*]}")" \
     $EVAL "$@" --json "$OUT/$ex/compare.json" --plot "$OUT/$ex/compare.png")")
-  needs+=("$(printf '%q ' "${dones[@]}")") group=() names=() dones=()
+  needs+=("$(printf '%q ' "${dones[@]}")") group=() names=() dones=() copies=()
 }
 for ex in $EXERCISES; do
   case $ex in

@@ -921,8 +921,10 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
     assert "12 runs to train" in out.stdout  # 16 settings; the springs robot on the recipe, in 5 of them, once
     files = {name: {g["label"]: g["files"] for g in json.load(open(tmp_path / "out" / name / "compare.json"))["groups"]}
              for name in names}
-    assert files["policy"]["linear"] == files["stage1_controller"]["filter and selector"] == files["springs"]["springs"]
-    assert files["calf_stiffness"]["k_calf 30"] == files["springs"]["springs"]  # springs.py's own k_calf
+    shared = [files["springs"]["springs"], files["policy"]["linear"], files["stage1_controller"]["filter and selector"],
+              files["calf_stiffness"]["k_calf 30"]]  # one run, copied into each exercise's folder
+    assert all(os.path.dirname(f[0]) == str(tmp_path / "out" / n) for n, f in zip(["springs", "policy"], shared))
+    assert len({open(f[0], "rb").read() for f in shared}) == 1
     for name, labels in names.items():
         saved = json.load(open(tmp_path / "out" / name / "compare.json"))
         assert [g["label"] for g in saved["groups"]] == labels and saved["randomize"] == (name == "randomised")
