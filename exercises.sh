@@ -1,9 +1,10 @@
 #!/usr/bin/env bash
 # The exercises of EXERCISES.md; `bash run_all.sh exercises` runs them. Each trains its settings on training
 # seeds 1-3, with the task's recipe on a smaller budget, then compares them with `evaluate.py --compare` into
-# results/exercises/<name>/: compare.json, compare.png and the policies compared (<setting>_seed<k>.npz). Variables: EXERCISES (names, default all), SEEDS,
-# SMOKE=1 (tiny budgets, in runs/exercises_smoke), RUN (runs/exercises: the same RUN continues a killed run, and
-# a run finished with the same settings is not trained again), OUT, SLOTS (runs at a time, one per core).
+# results/exercises/<name>/: compare.json, compare.png and the policies compared (<setting>_seed<k>.npz).
+# Variables: EXERCISES (names, default all), SEEDS, SMOKE=1 (tiny budgets, in runs/exercises_smoke), RUN
+# (runs/exercises: the same RUN continues a killed run, and a run finished with the same settings is not trained
+# again), OUT, SLOTS (runs at a time, one per core).
 set -euo pipefail
 cd "$(dirname "$0")"
 die() { echo "exercises.sh: $*" >&2; exit 2; }
@@ -42,8 +43,8 @@ compare() {  # compare EXERCISE [evaluate.py flags]: the exercise's settings sid
   local ex=$1 groups=() i n=$(echo $SEEDS | wc -w); shift
   for ((i = 0; i < ${#group[@]}; i += n)); do groups+=("$(IFS=,; echo "${group[*]:i:n}")"); done
   mkdir -p "$OUT/$ex"
-  compares+=("$(IFS=';'; echo "${copies[*]}"); $(printf '%q ' python evaluate.py --compare "${groups[@]}" --labels "$(IFS=,; echo "${names[*]}")" \
-    $EVAL "$@" --json "$OUT/$ex/compare.json" --plot "$OUT/$ex/compare.png")")
+  compares+=("$(IFS=';'; echo "${copies[*]}"); $(printf '%q ' python evaluate.py --compare "${groups[@]}" \
+    --labels "$(IFS=,; echo "${names[*]}")" $EVAL "$@" --json "$OUT/$ex/compare.json" --plot "$OUT/$ex/compare.png")")
   needs+=("$(printf '%q ' "${dones[@]}")") group=() names=() dones=() copies=()
 }
 for ex in $EXERCISES; do
