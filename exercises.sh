@@ -24,7 +24,7 @@ fi
 jobs=() compares=() needs=() group=() names=() dones=() copies=()  # the runs to train; per exercise its comparison
 declare -A made=()  # a run's arguments -> its folder: a setting that two exercises share is trained once
 setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting on every seed (@SEED@ in the arguments: the seed)
-  local ex=$1 label=$2 seed dir cmd q key; shift 2
+  local ex=$1 label=$2 seed dir cmd q key kept; shift 2
   mkdir -p "$RUN/$ex"
   for seed in $SEEDS; do
     key=$(printf '%q ' "${@//@SEED@/$seed}" --seed "$seed") dir="$RUN/$ex/${label// /_}_seed$seed"

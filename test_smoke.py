@@ -923,7 +923,8 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
              for name in names}
     shared = [files["springs"]["springs"], files["policy"]["linear"], files["stage1_controller"]["filter and selector"],
               files["calf_stiffness"]["k_calf 30"]]  # one run, copied into each exercise's folder
-    assert all(os.path.dirname(f[0]) == str(tmp_path / "out" / n) for n, f in zip(["springs", "policy"], shared))
+    assert all(os.path.dirname(f[0]) == str(tmp_path / "out" / n)
+               for n, f in zip(["springs", "policy", "stage1_controller", "calf_stiffness"], shared))
     assert len({open(f[0], "rb").read() for f in shared}) == 1
     for name, labels in names.items():
         saved = json.load(open(tmp_path / "out" / name / "compare.json"))
