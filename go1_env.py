@@ -26,6 +26,7 @@ Episode metrics, measured every physics step (1 kHz), returned in info["metrics"
 import contextlib
 import ctypes
 import functools
+import hashlib
 import json
 import math
 import os
@@ -569,6 +570,8 @@ def load_policy(path, task=None, robot=None, stage=None):
         with np.load(path, allow_pickle=False) as f:
             arrays = {k: f[k].astype(float) for k in f.files if k != "meta"}
             meta = json.loads(str(f["meta"]))
+        with open(path, "rb") as raw:  # the file's identity: stage 2 records it, and --resume checks it
+            meta["sha256"] = hashlib.sha256(raw.read()).hexdigest()
     except Exception as e:  # zip, npy or json damage, or another kind of file: all mean the same to the user
         raise PolicyFileError(f"{path} is not a readable policy file ({type(e).__name__})") from None
     meta["stage"] = {name: n for n, name in FORMATS.items()}.get(meta.get("format"))

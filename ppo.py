@@ -19,9 +19,9 @@ fine-tuning stops after `patience` scorings without a better score.
 
     python ppo.py --task jump_in_place --robot springs --init results/jump_in_place_springs/seed1/stage1.npz
 
-Run folder (default runs/<task>_<robot>_stage2_seed<seed>): config.json, progress.csv, checkpoint.pt (--resume
-continues the run exactly) and policy.npz (what evaluate.py loads). Every episode is seeded from (seed, update,
-index), so a run is the same for any number of workers.
+Run folder (default runs/<task>_<robot>_stage2_seed<seed>): config.json (with the --init file's SHA-256),
+progress.csv, checkpoint.pt (--resume continues the run exactly) and policy.npz (what evaluate.py loads). Every
+episode is seeded from (seed, update, index), so a run is the same for any number of workers.
 """
 import copy
 import functools
@@ -314,7 +314,7 @@ def train(cfg):
         print(f"note: {note}", flush=True)
     cfg = go1_env.with_springs(cfg, springs)
     run_dir, config, resuming = common.start_run(cfg, 2, "checkpoint.pt", spring_params=go1_env.robot_config(springs),
-                                                 rewards=rewards.STAGE2[cfg.task])
+                                                 rewards=rewards.STAGE2[cfg.task], init_sha256=stage1_meta["sha256"])
     torch.manual_seed(cfg.seed)
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)

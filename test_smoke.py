@@ -1645,6 +1645,11 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path)
     out = run_script(*flags, "--run-dir", str(cut), "--resume", "--lr", "1e-3")
     assert out.returncode == 2 and "Traceback" not in out.stderr and len(out.stderr.strip().splitlines()) == 1
     assert "has lr=0.0002, not 0.001" in out.stderr
+    # and so is one whose stage-1 file is another one now: the config records the file's digest
+    go1_env.save_policy(init, dict(go1_env.load_policy(init)[0], b=np.zeros(6)), 1, "jump_in_place", "springs",
+                        {"spring_params": go1_env.robot_config(SpringParams())})
+    out = run_script(*flags, "--run-dir", str(cut), "--resume")
+    assert out.returncode == 2 and "has init_sha256=" in out.stderr and len(out.stderr.strip().splitlines()) == 1
     saved = json.load(open(cut / "config.json"))  # the saved settings stay, reward constants included
     assert saved["lr"] == 2e-4 and saved["rewards"] == rewards.STAGE2["jump_in_place"]
     # and the world is built on the rewards the config records, in the workers too (not re-read from rewards.py)
@@ -1934,7 +1939,7 @@ def test_the_committed_runs_of_a_task_share_one_recipe():
         for key, value in DELETED_SETTINGS.items():  # a run from before an option went: it had today's behaviour
             assert c.pop(key, value) == value, (path, key)
         c = ADDED_SETTINGS[c["stage"]] | c
-        setting = {k: v for k, v in c.items() if k not in robot_keys | {"seed", "run_dir", "init"}}
+        setting = {k: v for k, v in c.items() if k not in robot_keys | {"seed", "run_dir", "init", "init_sha256"}}
         import ppo
         learner, table = (ars, rewards.STAGE1) if c["stage"] == 1 else (ppo, rewards.STAGE2)
         recipe = vars(learner.config(task=c["task"]))
