@@ -75,11 +75,11 @@ for ex in $EXERCISES; do
       setting $ex cloned ppo.py --task jump_in_place --init $init --set $S2
       setting $ex "not cloned" ppo.py --task jump_in_place --init $init --set "$S2,bc_steps=0"
       compare $ex ;;
-    reward_gaming)  # jump forward's stage-2 travel paid to the episode's end, not to the first landing (rewards.py)
+    reward_gaming)  # jump forward's stage-2 travel paid at every step to the end (Table IV), not once at the landing
       init=results/jump_forward_springs/seed@SEED@/stage1.npz
-      setting $ex "to the landing" ppo.py --task jump_forward --init $init --set $S2
-      to_the_end='import ppo, rewards; rewards.STAGE2["jump_forward"]["d_until_landing"] = False; ppo.main()'
-      setting $ex "to the end" -c "$to_the_end" --task jump_forward --init $init --set $S2
+      setting $ex "at the landing" ppo.py --task jump_forward --init $init --set $S2
+      to_the_end='import ppo, rewards; rewards.STAGE2["jump_forward"].update(d_at_touchdown=False, k_d=1.52e-2)'
+      setting $ex "to the end" -c "$to_the_end; ppo.main()" --task jump_forward --init $init --set $S2
       compare $ex ;;
   esac
 done

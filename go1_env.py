@@ -288,7 +288,7 @@ class Go1Env:
         self.m_max_z, self.m_max_drift, self.m_max_forward, self.m_landing_force = pos[2], 0.0, 0.0, 0.0
         self.m_max_abs_pitch = self.m_max_back_pitch = 0.0
         self.took_off, self.flight = False, None  # took_off: the flight flag's latch (single jumps)
-        self.first_landing_forward = None  # (x - x0, largest x - x0) when the first jump landed
+        self.first_landing_forward = None  # x - x0 when the first jump landed
         self.apex_heights, self.jump_distances, self.bad_contact, self._step_force = [], [], None, 0.0
         self._contacts()
         return self._observation(), self._info()
@@ -328,7 +328,7 @@ class Go1Env:
                 (t_up, x_up, z_up), self.flight = self.flight, None
                 if t_phys - t_up >= MIN_FLIGHT_TIME - 1e-9 and self.flight_apex >= z_up + MIN_FLIGHT_RISE:
                     if not self.jump_distances:
-                        self.first_landing_forward = (x - self.x0, self.m_max_forward)
+                        self.first_landing_forward = x - self.x0
                     self.apex_heights.append(self.flight_apex)
                     self.jump_distances.append(x - x_up)
         self.x, self.z = x, z
@@ -415,12 +415,11 @@ class Go1Env:
                   if len(self.apex_heights) > self._jumps_rewarded else None)  # a jump landed during this step
         self._jumps_rewarded = len(self.apex_heights)
         forward, d_bar, drift = self.x - self.x0, self.m_max_forward, abs(self.x - self.x0)
-        if self.reward_c.get("d_until_landing"):  # jump forward: the travel is held from the first touchdown on
-            forward, d_bar = self.first_landing_forward or (forward, d_bar)
-        if self.reward_c.get("d_at_touchdown"):  # jump in place: r_d is paid once, at the first touchdown
-            drift = abs(self.first_landing_forward[0]) if landed is not None and len(landed) == 1 else None
+        if self.reward_c.get("d_at_touchdown"):  # r_d paid once, at the first touchdown: the drift, the flight's length
+            first, d_bar = landed is not None and len(landed) == 1, (self.jump_distances or [0.0])[0]
+            drift, forward = (abs(self.first_landing_forward), self.jump_distances[0]) if first else (None, None)
         # r_h pays nothing once the first jump has landed: h = 0 is below any h_min
-        h = 0.0 if self.h_until_landing and self.first_landing_forward else self.z
+        h = 0.0 if self.h_until_landing and self.first_landing_forward is not None else self.z
         theta = self.pitch_unwrapped - self.pitch0
         return rewards.stage2_reward(self.task_name, h, self._step_force, drift, forward, delta, theta, done, early,
                                      self.m_max_z, d_bar, energy=self._step_energy, landed_jumps=landed,

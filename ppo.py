@@ -57,7 +57,7 @@ JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_selec
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
-    # the travel r_d pays is a function of the whole episode, which the value network is shown; after the
+    # r_d pays the flight from where it took off, which the value network is shown (the travel); after the
     # noise-free clone the score climbs slowly (patience 15 stopped springs seed 1 at 0.92 m, 30 ran on to 1.11 m)
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
     # as jump forward, the critic is shown the travel (r_j pays each jump's length); r_h pays every jump

@@ -35,9 +35,10 @@ STAGE1 = {
 # --- Table IV: stage-2 (PPO) constants -----------------------------------------------------------
 # Changed here from Table IV where a comment gives its value (measured, see NOTES.md): its r_h from h_min 0.29 pays the
 # standing robot (0.33 m) at every step, 3.22 an episode against 2.57 for a 0.87 m jump; h_min 0.45 clears any stance.
-# Jump in place's r_d, paid every step, was 0.02-0.04 per episode and let the landing point wander: it is paid once,
-# at the first touchdown, a_d exp(-b_d d) h_n, d = |x - x0| then, h_n the jump's height over h_min. Jump forward's
-# d = x - x0, paid to the end, taught hopping: it is held from the first touchdown on.
+# Both single jumps pay r_d once, at the first touchdown. Jump in place's, paid every step, was 0.02-0.04 per episode
+# and let the landing point wander: a_d exp(-b_d d) h_n, d = |x - x0| then, h_n the jump's height over h_min. Jump
+# forward's d = x - x0 paid every step to the end taught hopping; held from the touchdown on, it paid an early landing
+# for the rest of the episode, and PPO learnt low, flat jumps (apex 0.59 m): k_d d, d the first flight's length.
 STAGE2 = {
     "jump_in_place": dict(a_h=0.05, h_min=0.45, h_max=1.3,  # r_h on trunk height z [m] (Table IV: a_h 0.01, h_min 0.29)
                           a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
@@ -47,10 +48,10 @@ STAGE2 = {
                           m=0.25,  # end penalty -m h_bar on early termination
                           d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
     "jump_forward": dict(a_h=0.02, h_min=0.45, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # Table IV: a_h 6.5e-3, h_min 0.29
-                         k_d=1.52e-2, d_max=2.0,  # r_d = k_d clip(d, 0, d_max), d the travel [m] (Table IV: d_max 1.3)
+                         k_d=3.0, d_max=2.0,  # r_d = k_d clip(d, 0, d_max) (Table IV: k_d 1.52e-2 a step, d_max 1.3)
                          a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                          b=0.025,  # end bonus b (h_bar + d_bar) without early termination
-                         d_until_landing=True),  # d held from the first touchdown on (Eq. (11): x - x0 to the end)
+                         d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
     "pronk": dict(a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as Table IV's jump forward, a lower cap (chosen here)
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
@@ -162,8 +163,8 @@ def r_d_jip(d, h_bar, c):
 
 
 def r_d_jf(d, c):
-    """Eq. (11), jump forward: k_d d, d clipped to [0, d_max]: go forward."""
-    return c["k_d"] * min(max(d, 0.0), c["d_max"])
+    """Eq. (11), jump forward: k_d d, d clipped to [0, d_max]: go forward; 0 where d is None (not paid)."""
+    return 0.0 if d is None else c["k_d"] * min(max(d, 0.0), c["d_max"])
 
 
 def r_s(delta_tau, c):
@@ -179,10 +180,10 @@ def r_theta(theta, c):
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
     """Dense stage-2 reward of one policy step: (total, terms), Eq. (8); c: the constants (default STAGE2[task]).
-    Now: trunk height h [m], average force per foot in contact f [N], |x - x0| (None: not paid) and x - x0 [m],
-    delta_tau (6,) [N m], pitch theta [rad]; done: the last step; early: ended by early termination; h_bar, d_bar:
-    the largest height and x - x0 so far [m]. Pronk: the step's energy [J]; on the step a jump lands, landed_jumps
-    = [(apex rise, distance), ...] so far. Back-flip: the backward rotation now and its largest so far [rad]."""
+    Now: trunk height h, r_d's drift and forward (None: not paid) [m], mean force per foot in contact f [N], delta_tau
+    (6,) [N m], pitch theta [rad]; done: the last step; early: ended by early termination; h_bar, d_bar: the largest
+    height and the bonus's distance [m]. Pronk: the step's energy [J]; on the step a jump lands, landed_jumps = [(apex
+    rise, distance), ...] so far. Back-flip: the backward rotation now and its largest so far [rad]."""
     c = STAGE2[task] if c is None else c
     # Appendix B-2: the back-flip's r_theta pays a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1)
     theta_term = c["a_theta"] * normalise(back_pitch, 2 * math.pi) if task == "backflip" else r_theta(theta, c)

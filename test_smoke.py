@@ -358,8 +358,8 @@ def test_stage2_terms_by_hand():
     assert r_bonus("jump_in_place", True, 1.1) == pytest.approx(-0.25 * 1.1)
     assert r_bonus("jump_in_place", False, 1.1) == 0.0
     cf = rewards.STAGE2["jump_forward"]
-    assert rewards.r_d_jf(0.7, cf) == pytest.approx(1.52e-2 * 0.7)
-    assert rewards.r_d_jf(2.5, cf) == pytest.approx(1.52e-2 * 2.0)  # d_max 2.0, changed from Table IV's 1.3
+    assert rewards.r_d_jf(0.7, cf) == pytest.approx(3.0 * 0.7) and rewards.r_d_jf(None, cf) == 0.0
+    assert rewards.r_d_jf(2.5, cf) == pytest.approx(3.0 * 2.0)  # d_max 2.0, changed from Table IV's 1.3
     assert rewards.r_h(0.40, cf) == 0.0 and rewards.r_h(0.8, cf) == pytest.approx(0.02 * 0.8)  # h_min 0.45, a_h 0.02
     assert r_bonus("jump_forward", False, 1.0, 1.2) == pytest.approx(0.025 * 2.2)
     assert r_bonus("jump_forward", True, 1.0, 1.2) == 0.0
@@ -916,7 +916,7 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
     names = {"springs": ["springs", "rigid"], "calf_stiffness": ["k_calf 15", "k_calf 30", "k_calf 45"],
              "policy": ["linear", "64 tanh units"], "stage1_controller": ["filter and selector", "no filter", "no selector"],
              "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"],
-             "reward_gaming": ["to the landing", "to the end"]}
+             "reward_gaming": ["at the landing", "to the end"]}
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(names)
     assert "12 runs to train" in out.stdout  # 16 settings; the springs robot on the recipe, in 5 of them, once
     files = {name: {g["label"]: g["files"] for g in json.load(open(tmp_path / "out" / name / "compare.json"))["groups"]}
@@ -935,9 +935,9 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
     run = tmp_path / "run"
     assert not go1_env.load_policy(str(run / "stage1_controller" / "no_filter_seed1" / "policy.npz"))[1]["config"][
         "low_pass"]
-    paid = [json.load(open(run / "reward_gaming" / f"{n}_seed1" / "config.json"))["rewards"]["d_until_landing"]
-            for n in ("to_the_landing", "to_the_end")]
-    assert paid == [True, False]
+    paid = [json.load(open(run / "reward_gaming" / f"{n}_seed1" / "config.json"))["rewards"]
+            for n in ("at_the_landing", "to_the_end")]
+    assert [(r["d_at_touchdown"], r["k_d"]) for r in paid] == [(True, 3.0), (False, 1.52e-2)]
     # a second run trains nothing again
     again = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="springs"),
                            capture_output=True, text=True, timeout=300)
@@ -1337,38 +1337,36 @@ def test_stage2_env_rewards_for_all_tasks():
 
 
 
-@pytest.mark.parametrize("rule", ["until_landing", "table_iv"])
+@pytest.mark.parametrize("rule", ["once", "table_iv"])
 def test_jump_forward_travel_paid(monkeypatch, rule):
-    # Jump forward's r_d. until_landing (rewards.py's change to Table IV): the trunk's travel x - x0
-    # until the first landing, then the travel of that touchdown; Table IV: x - x0 throughout
-    c = dict(rewards.STAGE2["jump_forward"], d_until_landing=rule != "table_iv")
+    # Jump forward's r_d. once (rewards.py's change to Table IV): nothing but on the step of the first
+    # touchdown, where it is k_d times the flight's length, the distance the evaluation reports;
+    # Table IV: k_d = 1.52e-2 times the travel x - x0 at every step
+    c = rewards.STAGE2["jump_forward"] | (dict(d_at_touchdown=False, k_d=1.52e-2) if rule == "table_iv" else {})
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
     # the committed stage-1 jump drives: it lands about 0.86 m ahead
     arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
-    paid_before, paid_after, moved_after = [], [], []
+    paid = []
 
     def check(info):
         if "terms" not in info:  # the reset
             return
-        travel = env.x - env.x0
-        landed = env.first_landing_forward is not None
-        (paid_after if landed else paid_before).append(info["terms"]["r_d"])
-        if landed:
-            moved_after.append(travel)
-        if rule == "until_landing" and landed:
-            travel = env.first_landing_forward[0]
-        assert info["terms"]["r_d"] == pytest.approx(c["k_d"] * min(max(travel, 0.0), c["d_max"]))
+        paid.append(info["terms"]["r_d"])
+        if rule == "table_iv":
+            assert paid[-1] == pytest.approx(c["k_d"] * min(max(env.x - env.x0, 0.0), c["d_max"]))
+        elif paid[-1]:
+            assert len(env.apex_heights) == 1 and paid[-1] == pytest.approx(c["k_d"] * env.jump_distances[0])
 
     info = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=0, on_step=check)[1]
     env.close()
-    m = info["metrics"]
-    assert m["jumps"] >= 1 and len(paid_after) > 10 and max(moved_after) - min(moved_after) > 1e-3
+    m, nonzero = info["metrics"], [r for r in paid if r]
+    assert m["jumps"] >= 1 and m["distance"] > 0.3
     if rule == "table_iv":  # paid while the trunk moves on
-        assert max(paid_after) > min(paid_after)
-    else:  # held after the touchdown while the trunk still moved
-        assert max(paid_after) == min(paid_after) > 0.0
+        assert len(nonzero) > 50 and len(set(nonzero)) > 10
+    else:  # one payment: the evaluation's distance
+        assert nonzero == [pytest.approx(c["k_d"] * m["distance"])]
 
 
 def test_jump_in_place_drift_paid_once_at_the_touchdown():
@@ -1380,7 +1378,7 @@ def test_jump_in_place_drift_paid_once_at_the_touchdown():
 
     def check(info):
         if "terms" in info and info["terms"]["r_d"] != 0.0:
-            d, h_n = abs(env.first_landing_forward[0]), (env.m_max_z - c["h_min"]) / (c["h_max"] - c["h_min"])
+            d, h_n = abs(env.first_landing_forward), (env.m_max_z - c["h_min"]) / (c["h_max"] - c["h_min"])
             assert len(env.apex_heights) == 1 and info["terms"]["r_d"] == pytest.approx(
                 c["a_d"] * math.exp(-c["b_d"] * d) * h_n)
             paid.append(env.t)
