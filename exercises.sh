@@ -78,8 +78,8 @@ for ex in $EXERCISES; do
     reward_gaming)  # jump forward's stage-2 travel paid at every step to the end (Table IV), not once at the landing
       init=results/jump_forward_springs/seed@SEED@/stage1.npz
       setting $ex "at the landing" ppo.py --task jump_forward --init $init --set $S2
-      to_the_end='import ppo, rewards; rewards.STAGE2["jump_forward"].update(d_at_touchdown=False, k_d=1.52e-2)'
-      setting $ex "to the end" -c "$to_the_end; ppo.main()" --task jump_forward --init $init --set $S2
+      every_step='import ppo, rewards; rewards.STAGE2["jump_forward"].update(d_at_touchdown=False, k_d=1.52e-2)'
+      setting $ex "every step" -c "$every_step; ppo.main()" --task jump_forward --init $init --set $S2
       compare $ex ;;
   esac
 done

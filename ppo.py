@@ -57,8 +57,8 @@ JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_selec
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
-    # r_d pays the flight from where it took off, which the value network is shown (the travel); after the
-    # noise-free clone the score climbs slowly (patience 15 stopped springs seed 1 at 0.92 m, 30 ran on to 1.11 m)
+    # r_d pays the first flight's length at its touchdown, and the travel tells V whether that is still to come; after
+    # the noise-free clone the score climbs slowly (patience 15 stopped springs seed 1 at 0.92 m, 30 ran on to 1.11 m)
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
     # as jump forward, the critic is shown the travel (r_j pays each jump's length); r_h pays every jump
     "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False),
@@ -69,7 +69,7 @@ RECIPES = {
                                          select_episodes=32, critic_privileged=True, h_until_landing=False),
 }
 # Not in the paper: critic_privileged also gives the value network the forward travel x - x0 [m], the forward
-# velocity [m/s] and the elapsed fraction of the episode, because V depends on them when r_d pays the travel.
+# velocity [m/s] and the elapsed fraction of the episode, because V depends on them where r_d pays a distance.
 PRIVILEGED = 3
 
 

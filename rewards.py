@@ -5,7 +5,8 @@ Kernel (Eq. (3)): g(x) = a exp(-b |x|); stage 1's pitch and drift use a exp(-x^2
 Normalisation (Eq. (4)): h_n = clip(h_bar / h_max, 0, 1), d_n likewise; h_bar is the trunk's rise over its start
 height in stage 1, its largest absolute height in stage 2.
 Stage 1 is sparse: 0 while the episode runs, r_end + r_bonus when it ends (Eq. (5)-(7)). Stage 2 is dense:
-r_h + r_c + r_d + r_s + r_theta every step, plus 2r_bonus at the end (Eq. (8)-(12)).
+r_h + r_c + r_d + r_s + r_theta every step (the single jumps' r_d: once, at the first touchdown), plus 2r_bonus at
+the end (Eq. (8)-(12)).
 """
 import math
 
@@ -37,8 +38,7 @@ STAGE1 = {
 # standing robot (0.33 m) at every step, 3.22 an episode against 2.57 for a 0.87 m jump; h_min 0.45 clears any stance.
 # Both single jumps pay r_d once, at the first touchdown. Jump in place's, paid every step, was 0.02-0.04 per episode
 # and let the landing point wander: a_d exp(-b_d d) h_n, d = |x - x0| then, h_n the jump's height over h_min. Jump
-# forward's d = x - x0 paid every step to the end taught hopping; held from the touchdown on, it paid an early landing
-# for the rest of the episode, and PPO learnt low, flat jumps (apex 0.59 m): k_d d, d the first flight's length.
+# forward's x - x0 paid each step taught hopping; held from the landing, it paid low early landings: k_d d, d the flight.
 STAGE2 = {
     "jump_in_place": dict(a_h=0.05, h_min=0.45, h_max=1.3,  # r_h on trunk height z [m] (Table IV: a_h 0.01, h_min 0.29)
                           a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]

@@ -916,7 +916,7 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
     names = {"springs": ["springs", "rigid"], "calf_stiffness": ["k_calf 15", "k_calf 30", "k_calf 45"],
              "policy": ["linear", "64 tanh units"], "stage1_controller": ["filter and selector", "no filter", "no selector"],
              "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"],
-             "reward_gaming": ["at the landing", "to the end"]}
+             "reward_gaming": ["at the landing", "every step"]}
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(names)
     assert "12 runs to train" in out.stdout  # 16 settings; the springs robot on the recipe, in 5 of them, once
     files = {name: {g["label"]: g["files"] for g in json.load(open(tmp_path / "out" / name / "compare.json"))["groups"]}
@@ -936,7 +936,7 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
     assert not go1_env.load_policy(str(run / "stage1_controller" / "no_filter_seed1" / "policy.npz"))[1]["config"][
         "low_pass"]
     paid = [json.load(open(run / "reward_gaming" / f"{n}_seed1" / "config.json"))["rewards"]
-            for n in ("at_the_landing", "to_the_end")]
+            for n in ("at_the_landing", "every_step")]
     assert [(r["d_at_touchdown"], r["k_d"]) for r in paid] == [(True, 3.0), (False, 1.52e-2)]
     # a second run trains nothing again
     again = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="springs"),
@@ -1348,16 +1348,19 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
     arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
-    paid = []
+    paid, landings = [], [0]
 
     def check(info):
         if "terms" not in info:  # the reset
             return
         paid.append(info["terms"]["r_d"])
+        landings.append(len(env.apex_heights))
         if rule == "table_iv":
             assert paid[-1] == pytest.approx(c["k_d"] * min(max(env.x - env.x0, 0.0), c["d_max"]))
-        elif paid[-1]:
-            assert len(env.apex_heights) == 1 and paid[-1] == pytest.approx(c["k_d"] * env.jump_distances[0])
+        elif landings[-2:] == [0, 1]:  # the step of the first touchdown, and only that one
+            assert paid[-1] == pytest.approx(c["k_d"] * env.jump_distances[0])
+        else:
+            assert paid[-1] == 0.0
 
     info = go1_env.run_episode(env, go1_env.policy_controller(arrays, meta, env), seed=0, on_step=check)[1]
     env.close()
