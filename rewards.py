@@ -38,7 +38,7 @@ STAGE1 = {
 # standing robot (0.33 m) at every step, 3.22 an episode against 2.57 for a 0.87 m jump; h_min 0.45 clears any stance.
 # Both single jumps pay r_d once, at the first touchdown. Jump in place's, paid every step, was 0.02-0.04 per episode
 # and let the landing point wander: a_d exp(-b_d d) h_n, d = |x - x0| then, h_n the jump's height over h_min. Jump
-# forward's x - x0 paid each step taught hopping; held from the landing, it paid low early landings: k_d d, d the flight
+# forward's x - x0 paid each step taught hopping; held from the landing, it paid low early landings: k_d flight d.
 STAGE2 = {
     "jump_in_place": dict(a_h=0.05, h_min=0.45, h_max=1.3,  # r_h on trunk height z [m] (Table IV: a_h 0.01, h_min 0.29)
                           a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
