@@ -942,6 +942,11 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
     again = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="springs"),
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and "0 runs to train" in again.stdout, again.stdout + again.stderr
+    # run alone, an exercise takes the springs exercise's policies from OUT instead of training them again
+    alone = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="calf_stiffness", RUN=str(
+        tmp_path / "run2")), capture_output=True, text=True, timeout=300)
+    assert alone.returncode == 0 and "2 runs to train" in alone.stdout, alone.stdout + alone.stderr
+    assert not (tmp_path / "run2" / "calf_stiffness" / "k_calf_30_seed1").exists()
     bad = subprocess.run(["bash", "exercises.sh"], cwd=HERE, env=env | dict(EXERCISES="springs bogus"),
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and bad.stderr.startswith("exercises.sh: unknown exercise 'bogus'")
