@@ -22,15 +22,16 @@ if [ "${SMOKE:-0}" = 1 ]; then
 fi
 
 jobs=() compares=() needs=() group=() names=() dones=() copies=()  # the runs to train; per exercise its comparison
-declare -A made=()  # a run's arguments -> its folder: a setting that two exercises share is trained once
+unset SHARED; declare -A made=()  # a run's arguments -> its folder: a setting that two exercises share is trained once
 setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting on every seed (@SEED@ in the arguments: the seed)
   local ex=$1 label=$2 seed dir cmd q key kept from; shift 2
   mkdir -p "$RUN/$ex"
   for seed in $SEEDS; do
     key=$(printf '%q ' "${@//@SEED@/$seed}" --seed "$seed") dir="$RUN/$ex/${label// /_}_seed$seed"
     kept="$OUT/$ex/${label// /_}_seed$seed.npz"  # the policy compared, committed with the comparison
-    group+=("$kept") from="$OUT/${FROM-}_seed$seed.npz"  # FROM=EXERCISE/LABEL: that exercise's committed policy
-    if [ -n "${FROM-}" ] && [ -z "${made[$key]-}" ] && [ -f "$from" ]; then  # trained only if FROM's exercise runs too
+    group+=("$kept") from="$OUT/${SHARED-}_seed$seed.npz"
+    # SHARED=EXERCISE/LABEL: that exercise's committed policy, unless EXERCISE runs in this command too
+    if [ -n "${SHARED-}" ] && [[ " $EXERCISES " != *" ${SHARED%%/*} "* ]] && [ -f "$from" ]; then
       copies+=("$(printf 'cp %q %q' "$from" "$kept")"); continue; fi
     copies+=("$(printf 'cp %q %q' "${made[$key]-$dir}/policy.npz" "$kept")")
     if [ -n "${made[$key]-}" ]; then dones+=("${made[$key]}/done"); continue; fi
@@ -57,20 +58,20 @@ for ex in $EXERCISES; do
       compare $ex ;;
     calf_stiffness)  # the calf spring's k against the jump's height (springs.py: 30 N m/rad)
       setting $ex "k_calf 15" ars.py --task jump_in_place --k-calf 15 --set $S1
-      FROM=springs/springs setting $ex "k_calf 30" ars.py --task jump_in_place --robot springs --set $S1  # springs.py's k
+      SHARED=springs/springs setting $ex "k_calf 30" ars.py --task jump_in_place --robot springs --set $S1
       setting $ex "k_calf 45" ars.py --task jump_in_place --k-calf 45 --set $S1
       compare $ex ;;
     policy)  # Sec. IV-B: stage 1's linear policy against a network with one hidden layer of 64 tanh units
-      FROM=springs/springs setting $ex linear ars.py --task jump_in_place --robot springs --set $S1
+      SHARED=springs/springs setting $ex linear ars.py --task jump_in_place --robot springs --set $S1
       setting $ex "64 tanh units" ars.py --task jump_in_place --set "$S1,hidden=64"
       compare $ex ;;
     stage1_controller)  # Sec. II-C: the stage-1 policy without its 3 Hz filter, or without the behaviour selector
-      FROM=springs/springs setting $ex "filter and selector" ars.py --task jump_in_place --robot springs --set $S1
+      SHARED=springs/springs setting $ex "filter and selector" ars.py --task jump_in_place --robot springs --set $S1
       setting $ex "no filter" ars.py --task jump_in_place --set "$S1,low_pass=false"
       setting $ex "no selector" ars.py --task jump_in_place --set "$S1,selector=false"
       compare $ex ;;
     randomised)  # Fig. 7: trained on the nominal robot or on random ones (Table II), both tried on random ones
-      FROM=springs/springs setting $ex nominal ars.py --task jump_in_place --robot springs --set $S1
+      SHARED=springs/springs setting $ex nominal ars.py --task jump_in_place --robot springs --set $S1
       setting $ex randomised ars.py --task jump_in_place --randomize --set $S1
       compare $ex --randomize ;;
     warm_start)  # stage 2 with and without the behaviour cloning, from the committed stage-1 files
