@@ -172,8 +172,8 @@ def results_md(data):
                        "Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal robot, ARS-r and "
                        "ARS+DRL-r on randomised ones.", "motion | policy | success | max height [m] | distance [m]",
                        rand)
-    lines += table("Training budget (steps and wall time of each run on 2 cores: one worker a run, two runs at a time; "
-                   "_rand stage 2: two workers, one run; stage 2's steps leave out the cloning):",
+    lines += table("Training budget (steps and wall time of each run on 2 cores: one worker a run, most of them two "
+                   "runs at a time; stage 2's steps leave out the cloning):",
                    "motion | seed | stage 1 | stage 2", budget)
     return "\n".join(lines) + "\n"
 
