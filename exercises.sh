@@ -43,6 +43,9 @@ setting() {  # setting EXERCISE LABEL PYTHON_ARGS...: one setting on every seed 
   done
   names+=("$label")
 }
+springs_run() {  # springs_run EXERCISE LABEL: the `springs` exercise's springs setting (the recipe), shared
+  SHARED=springs/springs setting "$1" "$2" ars.py --task jump_in_place --robot springs --set $S1
+}
 compare() {  # compare EXERCISE [evaluate.py flags]: the exercise's settings side by side over the seeds
   local ex=$1 groups=() i n=$(echo $SEEDS | wc -w); shift
   for ((i = 0; i < ${#group[@]}; i += n)); do groups+=("$(IFS=,; echo "${group[*]:i:n}")"); done
@@ -58,20 +61,20 @@ for ex in $EXERCISES; do
       compare $ex ;;
     calf_stiffness)  # the calf spring's k against the jump's height (springs.py: 30 N m/rad)
       setting $ex "k_calf 15" ars.py --task jump_in_place --k-calf 15 --set $S1
-      SHARED=springs/springs setting $ex "k_calf 30" ars.py --task jump_in_place --robot springs --set $S1
+      springs_run $ex "k_calf 30"
       setting $ex "k_calf 45" ars.py --task jump_in_place --k-calf 45 --set $S1
       compare $ex ;;
     policy)  # Sec. IV-B: stage 1's linear policy against a network with one hidden layer of 64 tanh units
-      SHARED=springs/springs setting $ex linear ars.py --task jump_in_place --robot springs --set $S1
+      springs_run $ex linear
       setting $ex "64 tanh units" ars.py --task jump_in_place --set "$S1,hidden=64"
       compare $ex ;;
     stage1_controller)  # Sec. II-C: the stage-1 policy without its 3 Hz filter, or without the behaviour selector
-      SHARED=springs/springs setting $ex "filter and selector" ars.py --task jump_in_place --robot springs --set $S1
+      springs_run $ex "filter and selector"
       setting $ex "no filter" ars.py --task jump_in_place --set "$S1,low_pass=false"
       setting $ex "no selector" ars.py --task jump_in_place --set "$S1,selector=false"
       compare $ex ;;
     randomised)  # Fig. 7: trained on the nominal robot or on random ones (Table II), both tried on random ones
-      SHARED=springs/springs setting $ex nominal ars.py --task jump_in_place --robot springs --set $S1
+      springs_run $ex nominal
       setting $ex randomised ars.py --task jump_in_place --randomize --set $S1
       compare $ex --randomize ;;
     warm_start)  # stage 2 with and without the behaviour cloning, from the committed stage-1 files
