@@ -144,10 +144,10 @@ def unwrap(prev_unwrapped, wrapped):
     return prev_unwrapped + math.remainder(wrapped - math.remainder(prev_unwrapped, 2 * math.pi), 2 * math.pi)
 
 
-def symmetric(x12):
-    """(12,) per-joint values -> (6,) left/right averages, left hip sign flipped (Sec. III-A)."""
-    x = np.asarray(x12, dtype=float).reshape(2, 2, 3)  # (front, rear) x (right, left) x (hip, thigh, calf)
-    return ((x[:, 0] + x[:, 1] * [-1.0, 1.0, 1.0]) / 2).ravel()
+def symmetric(x):
+    """(12,) per-joint values (legs FR, FL, RR, RL) -> a list of 6 left/right averages, left hip negated (Sec. III-A)."""
+    return [(x[0] - x[3]) / 2, (x[1] + x[4]) / 2, (x[2] + x[5]) / 2, (x[6] - x[9]) / 2, (x[7] + x[10]) / 2,
+            (x[8] + x[11]) / 2]
 
 
 class _Client:
@@ -251,13 +251,13 @@ class Go1Env:
         return robot
 
     def _physics_step(self, q_ref, kp, kd):
-        """One 1 kHz step, tau = clip(kp (q_ref - q) - kd qdot) + tau_spring; returns tau, a list of 12
-        [N m] (plain Python lists, not numpy: for 12 joints this halves the cost of a physics step)."""
-        states = self._joint_states()
-        q, qd = [s[0] for s in states], [s[1] for s in states]
-        tau = [kp_i * (r - qi) - kd_i * qdi for kp_i, kd_i, r, qi, qdi in zip(kp, kd, q_ref, q, qd)]
-        tau = [t if -lim <= t <= lim else (lim if t > 0.0 else -lim)  # clipped motor torque
-               for t, lim in zip(tau, TORQUE_LIMIT)]
+        """One 1 kHz step, tau = clip(kp (q_ref - q) - kd qdot) + tau_spring; returns tau, a list of 12 [N m]. Plain
+        Python, not numpy: for 12 joints at 1 kHz it is several times faster (this loop is most of the env's Python)."""
+        q, qd, _, _ = zip(*self._joint_states())  # angles, velocities, reaction forces, motor torques
+        tau = []
+        for kp_i, kd_i, r, lim, qi, qdi in zip(kp, kd, q_ref, TORQUE_LIMIT, q, qd):
+            t = kp_i * (r - qi) - kd_i * qdi
+            tau.append(t if -lim <= t <= lim else (lim if t > 0.0 else -lim))  # the clipped motor torque
         if self.springs_on:
             tau = [t + ts for t, ts in zip(tau, self.springs.torque(q, qd))]  # springs add unclipped
         self._set_torques(forces=tau)
@@ -267,9 +267,9 @@ class Go1Env:
 
     # --- action mapping ------------------------------------------------------------------------
     def action_to_joints(self, action):
-        """(6,) action in [-1, 1] -> (12,) joint targets, left legs mirrored (hip negated)."""
-        t = self.act_low + (np.asarray(action) + 1.0) * 0.5 * (self.act_high - self.act_low)  # front, rear
-        return np.array([t[0], t[1], t[2], -t[0], t[1], t[2], t[3], t[4], t[5], -t[3], t[4], t[5]])
+        """(6,) action in [-1, 1] -> a list of 12 joint targets, left legs mirrored (hip negated)."""
+        t = (self.act_low + (np.asarray(action) + 1.0) * 0.5 * (self.act_high - self.act_low)).tolist()  # front, rear
+        return [t[0], t[1], t[2], -t[0], t[1], t[2], t[3], t[4], t[5], -t[3], t[4], t[5]]
 
     # --- episode -------------------------------------------------------------------------------
     def reset(self, seed=None):
@@ -282,7 +282,7 @@ class Go1Env:
         pos, self.orn = self._base_pose()
         (self.x0, _, self.z0), (self.x, _, self.z) = pos, pos
         self.pitch = self.pitch_unwrapped = self.pitch0 = pitch_from_quaternion(*self.orn)
-        self._q, self._qd = np.array([s[:2] for s in self._joint_states()]).T  # (12,) each
+        self._q, self._qd, _, _ = zip(*self._joint_states())  # (12,) each
         self._prev_tau6, self.terminated, self._jumps_rewarded, self._step_energy = None, False, 0, 0.0
         # episode trackers (1 kHz); pitch relative to the settled pitch0
         self.m_max_z, self.m_max_drift, self.m_max_forward, self.m_landing_force = pos[2], 0.0, 0.0, 0.0
@@ -306,24 +306,24 @@ class Go1Env:
         self.n_contact = (forces[0] > 0.0) + (forces[1] > 0.0) + (forces[2] > 0.0) + (forces[3] > 0.0)
 
     def _track(self, t_phys):
-        """Episode metrics at 1 kHz."""
+        """Episode metrics at 1 kHz (the largest values: `a if a > b else b`, not max(), which costs more here)."""
         (x, _, z), self.orn = self._base_pose()
         self.pitch = pitch_from_quaternion(*self.orn)
         self.pitch_unwrapped = unwrap(self.pitch_unwrapped, self.pitch)
         dx, dpitch = x - self.x0, self.pitch_unwrapped - self.pitch0
-        self.m_max_z = max(self.m_max_z, z)
-        self.m_max_forward = max(self.m_max_forward, dx)
-        self.m_max_drift = max(self.m_max_drift, abs(dx))
-        self.m_max_abs_pitch = max(self.m_max_abs_pitch, abs(dpitch))
-        self.m_max_back_pitch = max(self.m_max_back_pitch, -dpitch)  # nose up is negative pitch
+        self.m_max_z = z if z > self.m_max_z else self.m_max_z
+        self.m_max_forward = dx if dx > self.m_max_forward else self.m_max_forward
+        self.m_max_drift = abs(dx) if abs(dx) > self.m_max_drift else self.m_max_drift
+        self.m_max_abs_pitch = abs(dpitch) if abs(dpitch) > self.m_max_abs_pitch else self.m_max_abs_pitch
+        self.m_max_back_pitch = -dpitch if -dpitch > self.m_max_back_pitch else self.m_max_back_pitch  # nose up: < 0
         self._contacts()
         f = sum(self.foot_forces) / self.n_contact if self.n_contact else 0.0
         self._step_force = f  # r_c's f, Eq. (10): the control step's value is its last physics step's
-        self.m_landing_force = max(self.m_landing_force, f)
+        self.m_landing_force = f if f > self.m_landing_force else self.m_landing_force
         if self.flight is None and self.n_contact == 0:
             self.flight, self.flight_apex = (t_phys, x, z), z  # the take-off's time, x and z
         elif self.flight is not None:
-            self.flight_apex = max(self.flight_apex, z)
+            self.flight_apex = z if z > self.flight_apex else self.flight_apex
             if self.n_contact > 0:
                 (t_up, x_up, z_up), self.flight = self.flight, None
                 if t_phys - t_up >= MIN_FLIGHT_TIME - 1e-9 and self.flight_apex >= z_up + MIN_FLIGHT_RISE:
@@ -341,7 +341,7 @@ class Go1Env:
             raise ValueError(f"action must have shape ({ACT_DIM},), got {a.shape}")
         if not np.all(np.isfinite(a)):
             raise ValueError(f"action must be finite, got {a.tolist()}")
-        q_ref = HOME_Q.tolist() if landing else self.action_to_joints(np.clip(a, -1.0, 1.0)).tolist()
+        q_ref = HOME_Q.tolist() if landing else self.action_to_joints(np.clip(a, -1.0, 1.0))
         kp, kd = (KP_LANDING, KD_LANDING) if landing else (self.kp, self.kd)
         energy, t0 = 0.0, self.t * POLICY_DT
         for i in range(ACTION_REPEAT):
@@ -380,12 +380,12 @@ class Go1Env:
         return 1.0 - 2.0 * (qx * qx + qy * qy)  # R[2,2]: trunk z-axis . world z
 
     def _observation(self):
-        vel = self.p.getBaseVelocity(self.robot_id)[0]
+        self.vel = vel = self.p.getBaseVelocity(self.robot_id)[0]
         obs = np.empty(self.obs_dim)
         obs[OBS_H], obs[OBS_HDOT], obs[OBS_THETA] = self.z, vel[2], self.pitch_unwrapped
         obs[OBS_Q], obs[OBS_QDOT] = symmetric(self._q), symmetric(self._qd)
         if self.obs_noise:
-            obs[:OBS_DIM] += self.rng.normal(0.0, OBS_NOISE_STD)
+            obs[:OBS_DIM] += self.rng.standard_normal(OBS_DIM) * OBS_NOISE_STD  # = normal(0, std), 5x faster
         # the flight flag b. Pronk: airborne now. One jump: latched at take-off (the selector's guard); read as
         # "airborne now", standing before and after the jump looked alike, and a network imitating stage 1 stood still
         if self.flight_flag:
@@ -395,7 +395,7 @@ class Go1Env:
         return obs
 
     def _info(self):
-        return {"pos": self._base_pose()[0], "vel": self.p.getBaseVelocity(self.robot_id)[0], "pitch": self.pitch,
+        return {"pos": self._base_pose()[0], "vel": self.vel, "pitch": self.pitch,  # vel: as _observation read it
                 "pitch_unwrapped": self.pitch_unwrapped, "pitch0": self.pitch0, "foot_forces": list(self.foot_forces),
                 "feet_in_contact": int(self.n_contact), "t": self.t, "randomization": self.rand}
 
@@ -409,7 +409,7 @@ class Go1Env:
                 t_n=self.t / self.max_steps, max_z=self.m_max_z, back_pitch=self.m_max_back_pitch,
                 landed=self.task_name == "backflip" and self.episode_metrics()["success"], c=self.reward_c)
         tau6 = symmetric(self._tau)
-        delta = np.zeros(6) if self._prev_tau6 is None else tau6 - self._prev_tau6
+        delta = [0.0] * 6 if self._prev_tau6 is None else [a - b for a, b in zip(tau6, self._prev_tau6)]
         self._prev_tau6 = tau6
         landed = ([(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
                   if len(self.apex_heights) > self._jumps_rewarded else None)  # a jump landed during this step
