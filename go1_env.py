@@ -145,7 +145,8 @@ def unwrap(prev_unwrapped, wrapped):
 
 
 def symmetric(x):
-    """(12,) per-joint values (legs FR, FL, RR, RL) -> a list of 6 left/right averages, left hip negated (Sec. III-A)."""
+    """(12,) per-joint values -> a list of 6 left/right averages, left hip negated (Sec. III-A). x: the legs FR
+    (x[0:3]), FL (x[3:6]), RR (x[6:9]) and RL (x[9:12]), each (hip, thigh, calf); out: front, then rear."""
     return [(x[0] - x[3]) / 2, (x[1] + x[4]) / 2, (x[2] + x[5]) / 2, (x[6] - x[9]) / 2, (x[7] + x[10]) / 2,
             (x[8] + x[11]) / 2]
 
@@ -356,8 +357,7 @@ class Go1Env:
         if not np.all(np.isfinite(obs)):
             terminated, truncated, reason = True, False, "non-finite state"
             obs = np.nan_to_num(obs, nan=0.0, posinf=0.0, neginf=0.0)
-        self.terminated = terminated
-        done = terminated or truncated
+        self.terminated, done = terminated, terminated or truncated
         reward, terms = self._reward(done, terminated)
         info = self._info() | {"terms": terms}
         if done:
@@ -380,7 +380,7 @@ class Go1Env:
         return 1.0 - 2.0 * (qx * qx + qy * qy)  # R[2,2]: trunk z-axis . world z
 
     def _observation(self):
-        self.vel = vel = self.p.getBaseVelocity(self.robot_id)[0]
+        self.vel = vel = self.p.getBaseVelocity(self.robot_id)[0]  # the trunk's velocity, also _info's
         obs = np.empty(self.obs_dim)
         obs[OBS_H], obs[OBS_HDOT], obs[OBS_THETA] = self.z, vel[2], self.pitch_unwrapped
         obs[OBS_Q], obs[OBS_QDOT] = symmetric(self._q), symmetric(self._qd)

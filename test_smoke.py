@@ -223,6 +223,20 @@ def test_reset_is_deterministic():
     env.close()
 
 
+
+@pytest.mark.parametrize("line, name", [("jump_in_place_springs", "eval_stage1"), ("jump_forward_rigid", "eval_stage2"),
+                                        ("pronk_springs", "eval_stage2"), ("backflip_springs", "eval_stage2"),
+                                        ("jump_in_place_springs_rand", "eval_stage2_rand")])
+def test_committed_policies_replay_their_evaluations_to_the_last_bit(line, name):
+    """The simulation, the controllers and the rewards are the same to the last bit as when the committed runs were
+    evaluated (a change that moves any float, e.g. to speed up the env, shows here): the first two episodes again."""
+    import evaluate
+    saved = json.load(open(os.path.join(HERE, "results", line, "seed1", name + ".json")))
+    stage = "stage1" if "stage1" in name else "stage2"
+    again = evaluate.evaluate(os.path.join(HERE, "results", line, "seed1", stage + ".npz"), 2, saved["seed"],
+                              randomize=saved["randomize"])
+    assert json.loads(json.dumps(again["episodes"])) == saved["episodes"][:2]
+
 # --- termination ----------------------------------------------------------------------------------
 def test_termination_on_back():
     env = Go1Env("jump_in_place", obs_noise=False)
