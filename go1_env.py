@@ -253,7 +253,7 @@ class Go1Env:
 
     def _physics_step(self, q_ref, kp, kd):
         """One 1 kHz step, tau = clip(kp (q_ref - q) - kd qdot) + tau_spring; returns tau, a list of 12 [N m]. Plain
-        Python, not numpy: for 12 joints at 1 kHz it is several times faster (this loop is most of the env's Python)."""
+        Python, not numpy: for 12 joints at 1 kHz it is several times faster (its largest share of the env's Python)."""
         q, qd, _, _ = zip(*self._joint_states())  # angles, velocities, reaction forces, motor torques
         tau = []
         for kp_i, kd_i, r, lim, qi, qdi in zip(kp, kd, q_ref, TORQUE_LIMIT, q, qd):

@@ -223,7 +223,6 @@ def test_reset_is_deterministic():
     env.close()
 
 
-
 @pytest.mark.parametrize("line, name", [("jump_in_place_springs", "eval_stage1"), ("jump_forward_rigid", "eval_stage2"),
                                         ("pronk_springs", "eval_stage2"), ("backflip_springs", "eval_stage2"),
                                         ("jump_in_place_springs_rand", "eval_stage2_rand")])
@@ -236,6 +235,7 @@ def test_committed_policies_replay_their_evaluations_to_the_last_bit(line, name)
     again = evaluate.evaluate(os.path.join(HERE, "results", line, "seed1", stage + ".npz"), 2, saved["seed"],
                               randomize=saved["randomize"])
     assert json.loads(json.dumps(again["episodes"])) == saved["episodes"][:2]
+
 
 # --- termination ----------------------------------------------------------------------------------
 def test_termination_on_back():
