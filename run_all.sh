@@ -12,7 +12,7 @@ SMOKE=${SMOKE:-0} DRY_RUN=${DRY_RUN:-0} QUICK=${QUICK:-0}
 case "${1-}" in quick) QUICK=1 ;; exercises) exec bash exercises.sh ;; "") ;;
   *) die "unknown section '$1'; the sections are quick and exercises (EXERCISES.md)" ;; esac
 Q="0 0"  # the classroom run's budgets: stage 1's max_env_steps, stage 2's finetune_steps
-[ "$QUICK" != 1 ] || Q="600000 1100000" MOTIONS=${MOTIONS:-"jump_in_place_springs jump_in_place_rigid"}
+[ "$QUICK" != 1 ] || Q="600000 600000" MOTIONS=${MOTIONS:-"jump_in_place_springs jump_in_place_rigid"}
 set -f; seeds=(${SEEDS-1}); set +f  # split on spaces, no wildcards
 [ ${#seeds[@]} -gt 0 ] || die "SEEDS is empty; give positive integers, e.g. SEEDS=\"1 2 3\""
 for s in "${seeds[@]}"; do [[ "$s" =~ ^[1-9][0-9]*$ ]] || die "SEEDS must be positive integers, got '$s'"

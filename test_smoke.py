@@ -917,7 +917,7 @@ def test_the_quick_section_writes_every_output_file(tmp_path):
     cmds = [line for line in out.stdout.splitlines() if line.startswith("+ python")]
     assert len(cmds) == 4 and all("--task jump_in_place" in c for c in cmds)
     assert sum("--set max_env_steps=600000 " in c for c in cmds) == 2
-    assert sum("--set finetune_steps=1100000 " in c for c in cmds) == 2
+    assert sum("--set finetune_steps=600000 " in c for c in cmds) == 2
 
 
 def test_the_exercises_section_writes_every_output_file(tmp_path):
