@@ -37,7 +37,7 @@ def policy_env(path, springs=None, **kw):
     stage, until_landing = meta["stage"], bool(meta["config"].get("h_until_landing"))
     env = go1_env.Go1Env(meta["task"], springs=params is not None, spring_params=params, flight_flag=stage == 2,
                          reward_stage=stage, h_until_landing=stage == 2 and until_landing,
-                         reward_c=meta["config"].get("rewards"), **kw)  # the return: of the rewards it trained on
+                         reward_c=meta["config"].get("rewards"), **kw)  # the return: its recorded rewards, or today's
     return meta, env, go1_env.policy_controller(arrays, meta, env)
 
 

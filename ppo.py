@@ -60,8 +60,8 @@ RECIPES = {
     # r_d pays the first flight's length at its touchdown, and the travel tells V whether that is still to come; after
     # the noise-free clone the score climbs slowly (patience 15 stopped springs seed 1 at 0.92 m, 30 ran on to 1.11 m)
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
-    # as jump forward, the critic is shown the travel (r_j pays each jump's length); r_h pays every jump
-    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False),
+    # as jump forward: the critic sees the travel (r_j and the end bonus pay it), patience 30; r_h pays every jump
+    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30),
     # cloned in 15 longer rounds, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after 1-3
     # updates) and 16 k-step rollouts, every update scored on 32 episodes (with 16 it kept a 75 % one)
     "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, log_std_init=-4.6, lr=2e-5,

@@ -53,7 +53,8 @@ STAGE2 = {
                          b=0.025,  # end bonus b (h_bar + d_bar) without early termination
                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
-    "pronk": dict(a_h=6.5e-3, h_min=0.29, h_max=1.0,  # as Table IV's jump forward, a lower cap (chosen here)
+    # the pronk: jump forward's r_h from h_min 0.45 m (0.29 m: 4 runs of 5 stood still) and end bonus, d_bar the travel
+    "pronk": dict(a_h=6.5e-3, h_min=0.45, h_max=1.0, b=0.5,  # h_max, b chosen here (b = 0: seed 1 tilted over, 5 %)
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                   a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
                   # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s); with w_j 0.05
@@ -135,8 +136,7 @@ def stage1_reward_pronk(apex_rises, jump_distances, theta_bar, t_n, early, c):
 def stage1_reward_backflip(max_z, back_pitch, early, landed, c):
     """Eq. (16): 1r_flip = w_h h + w_theta theta_n + w_h_theta h theta_n + b (Appendix B-2), the authors' h; b without
     early termination, and with b_landed_only only if the flip landed."""
-    h = normalise(max_z - c["z_ref"], c["h_max"])
-    theta_n = normalise(back_pitch, 2 * math.pi)
+    h, theta_n = normalise(max_z - c["z_ref"], c["h_max"]), normalise(back_pitch, 2 * math.pi)
     paid = not early and (landed or not c.get("b_landed_only"))
     return {"r_h": c["w_h"] * h, "r_theta": c["w_theta"] * theta_n, "r_h_theta": c["w_h_theta"] * h * theta_n,
             "r_bonus": c["b"] if paid else 0.0}
@@ -156,10 +156,8 @@ def r_c(f, c):
 def r_d_jip(d, h_bar, c):
     """Eq. (11), jump in place: g_d(d), stay where you started; 0 where d is None. With d_at_touchdown (changed
     here, see STAGE2) it is paid once, scaled by the jump's height over h_min."""
-    if d is None:
-        return 0.0
     h_n = normalise(h_bar - c["h_min"], c["h_max"] - c["h_min"]) if c.get("d_at_touchdown") else 1.0
-    return kernel(d, c["a_d"], c["b_d"]) * h_n
+    return 0.0 if d is None else kernel(d, c["a_d"], c["b_d"]) * h_n
 
 
 def r_d_jf(d, c):
@@ -190,13 +188,15 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
     terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c), "r_theta": theta_term}
     if task == "backflip":  # Appendix B-2: no r_d; the bonus of Eq. (17)
         terms["r_bonus"] = c["w_bonus"] * h_bar * normalise(max_back_pitch, 2 * math.pi) if done and not early else 0.0
-    elif task == "pronk":  # not in the paper: Eq. (8) without r_d and r_bonus (one jump's terms), r_p and r_j added
-        p_jumps = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
-        terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_jumps, c)}
     elif task == "jump_in_place":  # Eq. (12): the end penalty -m h_bar on early termination
         terms |= {"r_d": r_d_jip(drift, h_bar, c), "r_bonus": -c["m"] * h_bar if done and early else 0.0}
     else:  # Eq. (12): the end bonus b (h_bar + d_bar) without early termination
-        terms |= {"r_d": r_d_jf(forward, c), "r_bonus": c["b"] * (h_bar + d_bar) if done and not early else 0.0}
+        if task == "pronk":  # not in the paper: r_p and r_j for r_d (one jump's term; r_j pays each jump's length)
+            p_j = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
+            terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_j, c)}
+        else:
+            terms["r_d"] = r_d_jf(forward, c)
+        terms["r_bonus"] = c["b"] * (h_bar + d_bar) if done and not early else 0.0
     return sum(terms.values()), terms
 
 
