@@ -31,9 +31,7 @@ def spread(values, shown):
 def policy_env(path, springs=None, **kw):
     """-> (meta, env, controller) of a policy file, on the robot it was trained on with the flags `springs` on top."""
     arrays, meta = go1_env.load_policy(path)
-    params, note = go1_env.trained_springs(path, meta, springs or {})
-    if note:
-        print(f"note: {note}", file=sys.stderr)
+    params = go1_env.trained_springs(path, meta, springs or {})
     stage, until_landing = meta["stage"], bool(meta["config"].get("h_until_landing"))
     env = go1_env.Go1Env(meta["task"], springs=params is not None, spring_params=params, flight_flag=stage == 2,
                          reward_stage=stage, h_until_landing=stage == 2 and until_landing,

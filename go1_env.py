@@ -640,7 +640,7 @@ def robot_config(springs):
 
 def trained_springs(path, meta, given):
     """The springs a policy file was trained with (every k, c and rest angle it records), the spring
-    flags of `given` on top. -> (SpringParams, or None for the rigid robot; a note where they differ, or '')."""
+    flags of `given` on top -> SpringParams, or None for the rigid robot; a note on stderr where they differ."""
     saved = meta["config"].get("spring_params")
     if meta["robot"] == "springs" and not saved:
         raise PolicyFileError(f"{path} does not record its springs (every file this project writes does)")
@@ -648,7 +648,9 @@ def trained_springs(path, meta, given):
     springs = robot_springs(meta["robot"], given, base)
     diff = [f"{k}={v:g} (trained with {getattr(base, k):g})" for k, v in asdict(springs).items()
             if v != getattr(base, k)] if springs else []
-    return springs, f"{path}: a different robot than it was trained on: {', '.join(diff)}" if diff else ""
+    if diff:
+        print(f"note: {path}: a different robot than it was trained on: {', '.join(diff)}", file=sys.stderr)
+    return springs
 
 
 def run_episode(env, controller, seed=None, record=False, on_step=None):

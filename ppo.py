@@ -50,7 +50,7 @@ torch.set_num_threads(1)
 # the rigid jump in place learned a second jump that crashed 80 % of the time).
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
-            critic_privileged=False, h_until_landing=True)
+            critic_privileged=False, h_until_landing=True, bc_decay=False)
 # Stage 1's jump forward, pronk and flip fail under the cloning's action noise (0.05: jump forward springs seed 2
 # from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip at 0.01: 61 %), and their clones learned the
 # failures: cloned without noise, the best-scored round kept.
@@ -62,11 +62,12 @@ RECIPES = {
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
     # as jump forward: the critic sees the travel (r_j and the end bonus pay it), patience 30; r_h pays every jump
     "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30),
-    # cloned in 15 longer rounds, fine-tuned with std 0.01, lr 2e-5 (5e-5 or 2e-4: no flips after 1-3
-    # updates) and 16 k-step rollouts, every update scored on 32 episodes (with 16 it kept a 75 % one)
-    "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, log_std_init=-4.6, lr=2e-5,
-                                         rollout_steps=16384, finetune_steps=600_000, select_every=1, patience=10,
-                                         select_episodes=32, critic_privileged=True, h_until_landing=False),
+    # cloned in 15 longer rounds, each fit's lr falling from 1e-3 to 0 (springs seeds 1 / 2 landed 50 / 35 % of
+    # their flips without, 90 / 85 % with); fine-tuned at std 0.01, lr 2e-5 (higher: no flips), 16 k-step rollouts
+    "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=20, bc_decay=True, patience=10,
+                                         lr=2e-5, log_std_init=-4.6, rollout_steps=16384, finetune_steps=600_000,
+                                         select_every=1, select_episodes=32, critic_privileged=True,
+                                         h_until_landing=False),
 }
 # Not in the paper: critic_privileged also gives the value network the forward travel x - x0 [m], the forward
 # velocity [m/s] and the elapsed fraction of the episode, because V depends on them where r_d pays a distance.
@@ -241,7 +242,8 @@ def behaviour_cloning(cfg, model, norm, pool):
         norm.update(raws[-1])
         obs = torch.as_tensor(norm(np.concatenate(raws)), dtype=torch.float32)
         target = torch.as_tensor(np.concatenate(targets), dtype=torch.float32)
-        for idx in minibatches(cfg, len(obs), cfg.bc_epochs, 0, k):
+        for i, idx in enumerate(batches := list(minibatches(cfg, len(obs), cfg.bc_epochs, 0, k))):
+            bc_opt.param_groups[0]["lr"] = 1e-3 * (1 - cfg.bc_decay * i / len(batches))  # bc_decay: 1e-3 to 0
             bc_opt.zero_grad()
             ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean().backward()
             bc_opt.step()
@@ -309,9 +311,7 @@ def train(cfg):
              f"single jumps (jump_in_place, jump_forward), not {cfg.task}")))
     go1_env.robot_springs(cfg.robot, vars(cfg))  # the spring flags, checked before the stage-1 file is read
     stage1_params, stage1_meta = go1_env.load_policy(cfg.init, cfg.task, cfg.robot, stage=1)
-    springs, note = go1_env.trained_springs(cfg.init, stage1_meta, vars(cfg))
-    if note:
-        print(f"note: {note}", flush=True)
+    springs = go1_env.trained_springs(cfg.init, stage1_meta, vars(cfg))
     cfg = go1_env.with_springs(cfg, springs)
     run_dir, config, resuming = common.start_run(cfg, 2, "checkpoint.pt", spring_params=go1_env.robot_config(springs),
                                                  rewards=rewards.STAGE2[cfg.task], init_sha256=stage1_meta["sha256"])
@@ -354,7 +354,7 @@ def train(cfg):
         print(f"columns: err = action error against stage 1; R = return, height (standing: "
               f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success: means over the rollout's "
               f"episodes; std = exploration std; select = the mean action's score on fixed episodes", flush=True)
-        eta_t0, eta_steps0 = time.time(), st["env_steps"]  # the ETA of the PPO updates, not of the cloning
+        t_eta, n_eta = time.time(), st["env_steps"]  # the ETA of the PPO updates, not of the cloning
         while st["env_steps"] < cfg.finetune_steps and not early_stop(st["scores"], cfg.patience):
             seeds = (common.train_seed(cfg.seed, "ppo_rollout", 1, st["update"], j) for j in itertools.count())
             parts = collect(pool, model, norm, "finetune", seeds, cfg.rollout_steps)
@@ -377,8 +377,7 @@ def train(cfg):
             rows.append(row)
             common.write_progress(path("progress.csv"), PROGRESS_FIELDS, rows)
             save_checkpoint()
-            eta = ((time.time() - eta_t0) / max(st["env_steps"] - eta_steps0, 1)
-                   * max(cfg.finetune_steps - st["env_steps"], 0))
+            eta = (time.time() - t_eta) / max(st["env_steps"] - n_eta, 1) * max(cfg.finetune_steps - st["env_steps"], 0)
             sel = (f" | select {row['select_return']:.3f} (best {st['best_score']:.3f} @ {st['best_update']})"
                    if "select_return" in row else "")
             print(f"upd {st['update']:4d} | steps {st['env_steps']:8d} | err {row['imitation_error']:.3f} | R "

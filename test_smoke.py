@@ -1945,7 +1945,7 @@ def test_compare_writes_its_json_and_figure(tmp_path, capsys):
 DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0,
                     "imitation_steps": 0, "freeze_norm": True, "gamma_imitation": 0.9, "imitation_target": 0.1,
                     "w_a": 0.1, "w_b": 2.0}
-ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {}}  # a run from before a setting came: its value then
+ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False}}  # a run from before a setting came: its value then
 
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
