@@ -804,6 +804,33 @@ def test_ppo_bc_select_starts_from_the_best_scored_clone(tmp_path):
         assert meta["selected_update"] == 1 and meta["selected_score"] == pytest.approx(tuned)
 
 
+@pytest.mark.parametrize("decay", [False, True])
+def test_ppo_bc_decay_lowers_each_rounds_rate_to_zero(tmp_path, monkeypatch, decay):
+    # bc_decay: in each cloning round Adam's rate falls linearly from 1e-3 over the round's n minibatches
+    # (1e-3 (1 - i / n) at minibatch i); without it every minibatch is fitted at 1e-3
+    import ppo
+    import torch
+    rates = []
+
+    class Recording(torch.optim.Adam):
+        def step(self, *args, **kw):
+            if self.defaults["eps"] == 1e-8:  # the cloning's optimiser (PPO's own has eps 1e-5)
+                rates.append(self.param_groups[0]["lr"])
+            return super().step(*args, **kw)
+
+    monkeypatch.setattr(torch.optim, "Adam", Recording)
+    init = _stage1_file(tmp_path / "s1.npz")
+    ppo.main(_cli("ppo.py", [*_ppo(init)[1:], "--bc-steps", "300", "--bc-rounds", "2", "--bc-epochs", "2",
+                             "--minibatch", "64", "--finetune-steps", "64", "--rollout-steps", "64", "--workers", "1",
+                             "--set", f"bc_decay={str(decay).lower()}", "--run-dir", str(tmp_path / "run")]))
+    starts = [i for i, r in enumerate(rates) if r == 1e-3 and (i == 0 or decay)]
+    assert len(starts) == (2 if decay else 1) and len(rates) > 8
+    for a, b in zip(starts, starts[1:] + [len(rates)]):
+        n = b - a
+        expected = [1e-3 * (1 - i / n) if decay else 1e-3 for i in range(n)]
+        assert rates[a:b] == pytest.approx(expected, rel=1e-12, abs=0)
+
+
 @pytest.mark.parametrize("clone", [False, True])
 def test_ppo_normaliser_after_a_cloning_is_the_clones(tmp_path, clone):
     # after a cloning, fine-tuning's rollouts no longer move the normaliser; without one, they make it
