@@ -64,7 +64,7 @@ RECIPES = {
     "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30),
     # cloned in 15 longer rounds of 40 epochs, each fit's lr falling from 1e-3 to 0 (springs seeds 1-3 landed 50 / 35 /
     # 45 % of their flips at 20 epochs and 1e-3, 90 / 85 / 40 % with the fall, 90 / 70 / 95 % with 40 epochs as well);
-    # fine-tuned at std 0.01, lr 2e-5 (higher: no flips), 16 k-step rollouts
+    # fine-tuned at std 0.01, lr 2e-5 (higher: no flips), 16 k-step rollouts, 32 scoring episodes (16 kept a 75 % one)
     "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=40, bc_decay=True, patience=10,
                                          lr=2e-5, log_std_init=-4.6, rollout_steps=16384, finetune_steps=600_000,
                                          select_every=1, select_episodes=32, critic_privileged=True,
