@@ -228,10 +228,9 @@ def select_score(pool, model, norm, cfg):
 
 def behaviour_cloning(cfg, model, norm, pool):
     """Not in the paper: the actor's mean regressed onto the stage-1 actions in DAgger rounds (Ross et al. 2011),
-    each refitting on all data so far. Cloned alone, the network lets a knee touch the ground; PPO then makes it
-    land safely (measured: jump in place, springs). With bc_select the best-scored round's network and normaliser
-    are kept and its score returned, because a refit can lose what the round before had learnt
-    (back-flip rounds 10-15 landed 58, 1, 75, 63, 30 and 25 % of the flips)."""
+    each refitting on all data so far (cloned alone, the network lets a knee touch the ground; PPO then makes it land
+    safely: jump in place, springs). With bc_select the best-scored round's network and normaliser are kept and its
+    score returned: a refit can lose what the round before learnt (back-flip rounds 10-15: 58, 1, 75, 63, 30, 25 %)."""
     t0, raws, targets, best = time.time(), [], [], None
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
     for k in range(cfg.bc_rounds):
@@ -243,8 +242,9 @@ def behaviour_cloning(cfg, model, norm, pool):
         norm.update(raws[-1])
         obs = torch.as_tensor(norm(np.concatenate(raws)), dtype=torch.float32)
         target = torch.as_tensor(np.concatenate(targets), dtype=torch.float32)
-        for i, idx in enumerate(batches := list(minibatches(cfg, len(obs), cfg.bc_epochs, 0, k))):
-            bc_opt.param_groups[0]["lr"] = 1e-3 * (1 - cfg.bc_decay * i / len(batches))  # bc_decay: 1e-3 to 0
+        n_batches = cfg.bc_epochs * math.ceil(len(obs) / cfg.minibatch)  # what minibatches() yields
+        for i, idx in enumerate(minibatches(cfg, len(obs), cfg.bc_epochs, 0, k)):
+            bc_opt.param_groups[0]["lr"] = 1e-3 * (1 - cfg.bc_decay * i / n_batches)  # bc_decay: 1e-3 to 0
             bc_opt.zero_grad()
             ((model.actor(obs[idx]) - target[idx]) ** 2).sum(-1).mean().backward()
             bc_opt.step()
