@@ -60,8 +60,8 @@ RECIPES = {
     # r_d pays the first flight's length at its touchdown, and the travel tells V whether that is still to come; after
     # the noise-free clone the score climbs slowly (patience 15 stopped springs seed 1 at 0.92 m, 30 ran on to 1.11 m)
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
-    # as jump forward: the critic sees the travel (r_j and the end bonus pay it), patience 30; r_h pays every jump
-    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30),
+    # as jump forward (the critic sees the travel), r_h pays every jump; std 0.14 (at 0.08 seed 2 kept a slow pronk)
+    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30, log_std_init=-2.0),
     # cloned in 15 longer rounds of 40 epochs, each fit's lr falling from 1e-3 to 0 (springs seeds 1-3 landed 50 / 35 /
     # 45 % of their flips at 20 epochs and 1e-3, 90 / 85 / 40 % with the fall, 90 / 70 / 95 % with 40 epochs as well);
     # fine-tuned at std 0.01, lr 2e-5 (higher: no flips), 16 k-step rollouts, 32 scoring episodes (16 kept a 75 % one)
