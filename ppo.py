@@ -110,9 +110,8 @@ class RunningNorm:
     def update(self, x):  # Chan et al.'s merge of a non-empty batch (B, dim)'s mean and squared deviations
         n, b_mean = self.n + len(x), x.mean(0)
         delta = b_mean - self.mean
-        self.mean = self.mean + delta * len(x) / n
         self.m2 = self.m2 + ((x - b_mean) ** 2).sum(0) + delta ** 2 * self.n * len(x) / n
-        self.n = n
+        self.mean, self.n = self.mean + delta * len(x) / n, n
 
     @property
     def std(self):
