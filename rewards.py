@@ -59,7 +59,8 @@ STAGE2 = {
                   a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
                   # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s); with w_j 0.05
                   # standing still for 6 s earned more than the stage-1 pronk (measured)
-                  w_j=1.0, l_j=0.5, good=0.5),
+                  w_j=1.0, l_j=0.5, good=0.5,
+                  d_bonus_max=12.0),  # the bonus pays d_bar up to 12 m (chosen here): uncapped, seed 3 fell 15 %
     "backflip": dict(a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
                      a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
                      w_bonus=1.0),  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
@@ -196,7 +197,7 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
             terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_j, c)}
         else:
             terms["r_d"] = r_d_jf(forward, c)
-        terms["r_bonus"] = c["b"] * (h_bar + d_bar) if done and not early else 0.0
+        terms["r_bonus"] = c["b"] * (h_bar + min(d_bar, c.get("d_bonus_max", d_bar))) if done and not early else 0.0
     return sum(terms.values()), terms
 
 

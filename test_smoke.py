@@ -1344,8 +1344,9 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
     total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
                                          energy=0.0, landed_jumps=[(0.45, 0.6)])
     assert terms["r_j"] == pytest.approx(1.0 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms and terms["r_bonus"] == 0.0
-    for early, bonus in ((False, 0.5 * (0.8 + 0.2)), (True, 0.0)):  # Eq. (12)'s end bonus, lost by a fall
-        terms = rewards.stage2_reward("pronk", 0.4, 0.0, 0.0, 0.2, np.zeros(6), 0.0, True, early, 0.8, 0.2)[1]
+    # Eq. (12)'s end bonus, lost by a fall; it pays the travel up to d_bonus_max = 12 m
+    for early, d_bar, bonus in ((False, 0.2, 0.5 * (0.8 + 0.2)), (False, 15.0, 0.5 * (0.8 + 12.0)), (True, 0.2, 0.0)):
+        terms = rewards.stage2_reward("pronk", 0.4, 0.0, 0.0, 0.2, np.zeros(6), 0.0, True, early, 0.8, d_bar)[1]
         assert terms["r_bonus"] == pytest.approx(bonus) and terms["r_h"] == 0.0  # r_h from 0.45 m: not standing
     cb = rewards.STAGE2["backflip"]
     total, terms = rewards.stage2_reward("backflip", 0.6, 0.0, 0.0, 0.0, np.zeros(6), -math.pi, True, False,
