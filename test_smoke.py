@@ -521,7 +521,8 @@ def test_behaviour_selector_phases():
 
 
 def _ars_args(tmp_path, *extra):
-    return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2", "--n-top", "1",
+    return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2",
+            "--n-top", "1",
             "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--select-episodes", "2",
             "--run-dir", str(tmp_path), *extra]
 
@@ -625,7 +626,8 @@ def test_policy_file_checks_task_and_robot(tmp_path):
 def _stage1_file(path, task="jump_in_place", robot="springs"):
     params = {"W": np.zeros((6, OBS_DIM)), "b": np.array([0, -0.5, 0.5, 0, -0.5, 0.5]),
               "obs_mean": np.zeros(OBS_DIM), "obs_std": np.ones(OBS_DIM)}
-    go1_env.save_policy(str(path), params, 1, task, robot, {"spring_params": go1_env.robot_config(SpringParams() if robot == "springs" else None)})
+    springs = go1_env.robot_config(SpringParams() if robot == "springs" else None)
+    go1_env.save_policy(str(path), params, 1, task, robot, {"spring_params": springs})
     return str(path)
 
 
@@ -955,7 +957,8 @@ def test_the_exercises_section_writes_every_output_file(tmp_path):
                          timeout=600)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     names = {"springs": ["springs", "rigid"], "calf_stiffness": ["k_calf 15", "k_calf 30", "k_calf 45"],
-             "policy": ["linear", "64 tanh units"], "stage1_controller": ["filter and selector", "no filter", "no selector"],
+             "policy": ["linear", "64 tanh units"],
+             "stage1_controller": ["filter and selector", "no filter", "no selector"],
              "randomised": ["nominal", "randomised"], "warm_start": ["cloned", "not cloned"],
              "reward_gaming": ["at the landing", "every step"]}
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == sorted(names)
@@ -1262,7 +1265,8 @@ def test_truncated_policy_files(tmp_path):
     np.savez(tmp_path / "bare.npz", meta=np.array(json.dumps({"format": "go1-stage2", "task": "pronk"})))
     for name in ("other.npz", "bare.npz"):  # another format; the right one without its arrays
         out = run_script("evaluate.py", str(tmp_path / name))
-        assert out.returncode == 2 and "not a policy file of this project" in out.stderr and "Traceback" not in out.stderr
+        assert out.returncode == 2 and "not a policy file of this project" in out.stderr
+        assert "Traceback" not in out.stderr
 
 
 # --- pronk and back-flip rewards (Appendix B) ------------------------------------------------------
@@ -1830,7 +1834,8 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     import dataclasses
     import evaluate
     path = os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz")
-    committed = json.load(open(os.path.join(HERE, "results/per_line/jump_in_place_springs/eval_stage1.json")))["episodes"][0]
+    committed_file = os.path.join(HERE, "results/per_line/jump_in_place_springs/eval_stage1.json")
+    committed = json.load(open(committed_file))["episodes"][0]
 
     trained = go1_env.load_policy(path)[1]["config"]["spring_params"]
     other = trained["k_calf"] + 15.0
@@ -1857,7 +1862,8 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
         evaluate.evaluate(old, episodes=1, seed=1000)
     # the rigid robot has no springs to set
     with pytest.raises(ValueError, match="are for the springs robot"):
-        evaluate.evaluate(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"), 1, springs={"k_calf": 30.0})
+        evaluate.evaluate(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"), 1,
+                          springs={"k_calf": 30.0})
 
 
 def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
@@ -1884,8 +1890,8 @@ def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
     ta, tb = (go1_env.load_policy(str(d / "stage2.npz"))[0] for d in (a, b))
     assert sorted(ta) == sorted(tb) and all(np.array_equal(ta[k], tb[k]) for k in ta)
     for f in ("stage1_progress.csv", "stage2_progress.csv"):
-        rows = [[{k: v for k, v in r.items() if k not in ("wall_time", "learn_frac")} for r in csv.DictReader(open(d / f))]
-                for d in (a, b)]
+        rows = [[{k: v for k, v in r.items() if k not in ("wall_time", "learn_frac")}
+                 for r in csv.DictReader(open(d / f))] for d in (a, b)]
         assert rows[0] == rows[1] and rows[0], f
 
 
@@ -1928,8 +1934,9 @@ def test_early_stopping_rule_on_a_hand_made_score_sequence():
 
 def test_gui_without_a_display_is_a_one_line_error():
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    out = subprocess.run([sys.executable, "evaluate.py", os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz"),
-                          "--gui"], cwd=HERE, env=env, capture_output=True, text=True, timeout=60)
+    policy = os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz")
+    out = subprocess.run([sys.executable, "evaluate.py", policy, "--gui"], cwd=HERE, env=env, capture_output=True,
+                         text=True, timeout=60)
     assert out.returncode == 2
     assert out.stderr.strip().splitlines() == ["evaluate.py: error: --gui needs a display (DISPLAY is not set); "
                                                "without one, use --gif instead"]
@@ -1939,7 +1946,8 @@ def test_compare_reports_medians_and_paired_differences():
     import evaluate
     p = os.path.join(HERE, "results", "per_line")
     # three files a group, so that a median is not a mean
-    a = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_springs", "jump_forward_springs", "backflip_springs")]
+    a = [os.path.join(p, n, "stage1.npz")
+         for n in ("jump_in_place_springs", "jump_forward_springs", "backflip_springs")]
     b = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_rigid", "jump_forward_rigid", "backflip_rigid")]
     h = {f: evaluate.evaluate(f, 1)["summary"]["max_height"]["mean"] for f in a + b}
     lines, means, _ = evaluate.compare([a, b], episodes=1)
@@ -1973,7 +1981,8 @@ def test_compare_writes_its_json_and_figure(tmp_path, capsys):
 DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flight": False, "ent_coef": 0.0,
                     "imitation_steps": 0, "freeze_norm": True, "gamma_imitation": 0.9, "imitation_target": 0.1,
                     "w_a": 0.1, "w_b": 2.0}
-ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False}}  # a run from before a setting came: its value then
+# a run from before a setting came: its value then
+ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False}}
 
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
