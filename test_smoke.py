@@ -522,8 +522,7 @@ def test_behaviour_selector_phases():
 
 def _ars_args(tmp_path, *extra):
     return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2",
-            "--n-top", "1",
-            "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--select-episodes", "2",
+            "--n-top", "1", "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--select-episodes", "2",
             "--run-dir", str(tmp_path), *extra]
 
 
