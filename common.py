@@ -2,6 +2,7 @@
 import argparse
 import contextlib
 import csv
+import ctypes
 import errno
 import itertools
 import json
@@ -169,14 +170,26 @@ def start_run(cfg, stage, checkpoint, **extra):
 
 
 # --- the worker pool ------------------------------------------------------------------------------
-def _start(make_env, work):  # in each worker process: its world and the work function
-    global _env, _work
+def _die_with_parent(parent):
+    """A worker ends when its run does, even when the run is SIGKILLed and cannot close the pool: Linux's
+    parent-death signal; elsewhere _job's check of the parent's id stops it at its next job."""
+    with contextlib.suppress(OSError, AttributeError):  # not Linux: no prctl
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG = 1
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+
+def _start(make_env, work, parent):  # in each worker process: its world and the work function
+    global _env, _work, _parent
+    _die_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the main process, which closes the pool
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    _env, _work = make_env(), work
+    _env, _work, _parent = make_env(), work, parent
 
 
 def _job(job):
+    if os.getppid() != _parent:  # the run is gone: nobody reads this result
+        os._exit(1)
     return _work(_env, job)
 
 
@@ -187,7 +200,7 @@ class WorkerPool(ProcessPoolExecutor):
 
     def __init__(self, n, make_env, work):
         self.n = n or os.cpu_count() or 1
-        super().__init__(self.n, initializer=_start, initargs=(make_env, work))
+        super().__init__(self.n, initializer=_start, initargs=(make_env, work, os.getpid()))
 
     def run(self, jobs, enough=None):
         jobs, results, flying = iter(jobs), [], []

@@ -2,6 +2,7 @@
 
     python -m pytest -q test_smoke.py       # a few minutes on two cores
 """
+import contextlib
 import dataclasses
 import json
 import math
@@ -1192,6 +1193,44 @@ def test_failing_or_dead_worker_stops_the_run():
         with pytest.raises(RuntimeError, match="terminated abruptly"):  # concurrent.futures' BrokenProcessPool
             pool.run([(good, k) for k in range(6)])
         assert _time.time() - t0 < 30
+
+
+def _children(pid):
+    """The processes whose parent is pid (Linux's /proc)."""
+    kids = []
+    for entry in os.listdir("/proc"):
+        with contextlib.suppress(OSError, IndexError):
+            if entry.isdigit() and int(open(f"/proc/{entry}/stat").read().rsplit(")", 1)[1].split()[1]) == pid:
+                kids.append(int(entry))
+    return kids
+
+
+def _alive(pid):  # a zombie is a process that has ended
+    with contextlib.suppress(OSError):
+        return open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[0] != "Z"
+    return False
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc")
+@pytest.mark.parametrize("learner", ["ars.py", "ppo.py"])
+def test_sigkill_of_a_run_ends_its_workers(tmp_path, learner):
+    import signal
+    import time as _time
+    flags = (["ars.py", "--max-env-steps", "10000000"] if learner == "ars.py" else
+             [*_ppo(_stage1_file(tmp_path / "s1.npz")), "--finetune-steps", "10000000"])
+    proc = subprocess.Popen(_command(*flags, "--workers", "2", "--run-dir", str(tmp_path / "run")), cwd=HERE,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = _time.time() + 120  # the workers are up once the run has written a progress row
+        while not (tmp_path / "run" / "progress.csv").exists() and _time.time() < deadline:
+            _time.sleep(0.1)
+        workers = _children(proc.pid)
+        assert len(workers) >= 2, workers
+    finally:
+        os.kill(proc.pid, signal.SIGKILL)  # the main process only: it cannot close its pool
+        proc.wait()
+    _time.sleep(5)
+    assert not [w for w in workers if _alive(w)]
 
 
 @pytest.mark.parametrize("flags, message", [
