@@ -16,9 +16,12 @@ thigh, calf; left hip negated), the flight flag (see _observation). Action (Sec.
 Episode metrics, measured every physics step (1 kHz), returned in info["metrics"] at the end:
     max_height     largest absolute trunk-origin z [m] (paper Table I "height")
     distance       forward trunk x from the first flight's take-off to its touchdown [m] (pronk: the whole episode's)
-    landing_force  peak over the episode of total foot normal force / feet in contact [N] (f)
+    landing_force  peak of total foot normal force / feet in contact [N] (f) in the 0.1 s after each touchdown
+                   that ends a flight of >= 50 ms (take-off pushes excluded); 0 if it never lands
+    hops           counted flights after the first one (single jumps: the bounces after the landing)
     rotation       total unwrapped pitch change [rad] (a back-flip gives about -2 pi)
-    jumps          flights with all four feet off the ground for >= 50 ms in which the trunk rose >= 2 cm
+    jumps          flights with all four feet off the ground for >= 50 ms in which the trunk rose >= 2 cm (pronk:
+                   and whose apex is >= 0.10 m over the standing height, PRONK_MIN_RISE)
     success        no early termination and upright (trunk z . world z > 0.85) at the end; jump_in_place and
                    jump_forward also need a counted jump, the back-flip a backward rotation >= 2 pi - 0.35 rad
     apex_heights, jump_distances   per counted flight (the pronk's limit cycle)
@@ -109,6 +112,10 @@ BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a succe
 # not in the paper: a jump's trunk must also rise, because a fast crouch lifts all four feet for
 # more than 50 ms while the trunk falls, and would count (and set "distance")
 MIN_FLIGHT_RISE = 0.02  # [m]
+LANDING_WINDOW = 0.1  # [s] after a touchdown that ends a flight of MIN_FLIGHT_TIME: where landing_force is read
+# [m] a pronk jump's apex over the standing height z0 in the metrics and stage 2's r_j: lower flights are a gait, not
+# a pronk. Stage 1's reward sees every flight, because its search starts from small hops.
+PRONK_MIN_RISE = 0.10
 
 # --- domain randomisation (Table II; friction is not in it): (nominal, low, high) per quantity --
 RANDOMIZATION = {"leg_mass_scale": (1.0, 0.8, 1.2),  # every leg link's mass (and inertia), drawn per link
@@ -291,6 +298,7 @@ class Go1Env:
         self.took_off, self.flight = False, None  # took_off: the flight flag's latch (single jumps)
         self.first_landing_forward = None  # x - x0 when the first jump landed
         self.apex_heights, self.jump_distances, self.bad_contact, self._step_force = [], [], None, 0.0
+        self._landing_until = -1.0  # [s] the end of the current landing window
         self._contacts()
         return self._observation(), self._info()
 
@@ -319,19 +327,22 @@ class Go1Env:
         self.m_max_back_pitch = -dpitch if -dpitch > self.m_max_back_pitch else self.m_max_back_pitch  # nose up: < 0
         self._contacts()
         f = sum(self.foot_forces) / self.n_contact if self.n_contact else 0.0
-        self._step_force = f  # r_c's f, Eq. (10): the control step's value is its last physics step's
-        self.m_landing_force = f if f > self.m_landing_force else self.m_landing_force
+        self._step_force = f if f > self._step_force else self._step_force  # r_c's f: the control step's peak
         if self.flight is None and self.n_contact == 0:
             self.flight, self.flight_apex = (t_phys, x, z), z  # the take-off's time, x and z
         elif self.flight is not None:
             self.flight_apex = z if z > self.flight_apex else self.flight_apex
             if self.n_contact > 0:
                 (t_up, x_up, z_up), self.flight = self.flight, None
+                if t_phys - t_up >= MIN_FLIGHT_TIME - 1e-9:  # a landing: its force is read for LANDING_WINDOW
+                    self._landing_until = t_phys + LANDING_WINDOW
                 if t_phys - t_up >= MIN_FLIGHT_TIME - 1e-9 and self.flight_apex >= z_up + MIN_FLIGHT_RISE:
                     if not self.jump_distances:
                         self.first_landing_forward = x - self.x0
                     self.apex_heights.append(self.flight_apex)
                     self.jump_distances.append(x - x_up)
+        if t_phys <= self._landing_until + 1e-9:
+            self.m_landing_force = f if f > self.m_landing_force else self.m_landing_force
         self.x, self.z = x, z
 
     def step(self, action, landing=False):
@@ -344,7 +355,7 @@ class Go1Env:
             raise ValueError(f"action must be finite, got {a.tolist()}")
         q_ref = HOME_Q.tolist() if landing else self.action_to_joints(np.clip(a, -1.0, 1.0))
         kp, kd = (KP_LANDING, KD_LANDING) if landing else (self.kp, self.kd)
-        energy, t0 = 0.0, self.t * POLICY_DT
+        energy, t0, self._step_force = 0.0, self.t * POLICY_DT, 0.0
         for i in range(ACTION_REPEAT):
             tau = self._physics_step(q_ref, kp, kd)
             self._track(t0 + (i + 1) * PHYSICS_DT)
@@ -411,9 +422,9 @@ class Go1Env:
         tau6 = symmetric(self._tau)
         delta = [0.0] * 6 if self._prev_tau6 is None else [a - b for a, b in zip(tau6, self._prev_tau6)]
         self._prev_tau6 = tau6
-        landed = ([(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
-                  if len(self.apex_heights) > self._jumps_rewarded else None)  # a jump landed during this step
-        self._jumps_rewarded = len(self.apex_heights)
+        jumps = self.counted_jumps()
+        landed = [(h - self.z0, d) for h, d in jumps] if len(jumps) > self._jumps_rewarded else None  # one landed now
+        self._jumps_rewarded = len(jumps)
         forward, d_bar, drift = self.x - self.x0, self.m_max_forward, abs(self.x - self.x0)
         if self.reward_c.get("d_at_touchdown"):  # r_d paid once, at the first touchdown: the drift, the flight's length
             first, d_bar = landed is not None and len(landed) == 1, (self.jump_distances or [0.0])[0]
@@ -425,8 +436,14 @@ class Go1Env:
                                      self.m_max_z, d_bar, energy=self._step_energy, landed_jumps=landed,
                                      back_pitch=-theta, max_back_pitch=self.m_max_back_pitch, c=self.reward_c)
 
+    def counted_jumps(self):
+        """(apex z, length) of the flights the metrics count as jumps (the pronk's: PRONK_MIN_RISE high)."""
+        jumps = zip(self.apex_heights, self.jump_distances)
+        return [j for j in jumps if self.task_name != "pronk" or j[0] >= self.z0 + PRONK_MIN_RISE - 1e-9]
+
     def episode_metrics(self):
         """The episode's metrics so far (see the module docstring)."""
+        jumps = self.counted_jumps()
         rotation = self.pitch_unwrapped - self.pitch0
         success = (not self.terminated and self.upright() > MIN_UPRIGHT
                    and (self.task_name != "backflip" or -rotation >= BACKFLIP_MIN_ROTATION)
@@ -434,9 +451,9 @@ class Go1Env:
         return {"max_height": float(self.m_max_z),
                 "distance": float(self.x - self.x0 if self.task_name == "pronk" else (self.jump_distances or [0.0])[0]),
                 "landing_force": float(self.m_landing_force), "rotation": float(rotation),
-                "jumps": len(self.apex_heights), "success": bool(success),
-                "apex_heights": [float(h) for h in self.apex_heights],
-                "jump_distances": [float(d) for d in self.jump_distances], "steps": int(self.t)}
+                "jumps": len(jumps), "hops": max(len(jumps) - 1, 0), "success": bool(success),
+                "apex_heights": [float(h) for h, _ in jumps], "jump_distances": [float(d) for _, d in jumps],
+                "steps": int(self.t)}
 
     def close(self):
         with contextlib.suppress(pybullet.error):
@@ -686,9 +703,30 @@ def open_loop_jump(springs):
     return info["metrics"], info["reason"]
 
 
+def drop_test(springs, drop=0.3, soft_gains=False, seconds=1.0):
+    """The landing alone: the settled robot lifted by `drop` [m] and let fall, holding the homing pose with its own
+    gains (as stage 2 lands) or with the soft landing gains (as the stage-1 selector lands) -> the metrics."""
+    env = Go1Env("jump_in_place", springs=springs, obs_noise=False)
+    env.reset()
+    pos, orn = env._base_pose()
+    env.p.resetBasePositionAndOrientation(env.robot_id, [pos[0], pos[1], pos[2] + drop], orn)
+    for _ in range(int(round(seconds / POLICY_DT))):
+        env.step(env.home_action, landing=soft_gains)
+    m = env.episode_metrics()
+    env.close()
+    return m
+
+
 if __name__ == "__main__":
     for springs in (False, True):
         m, reason = open_loop_jump(springs)
         print(f"{'springs' if springs else 'rigid':8s} open-loop jump: max_height {m['max_height']:.3f} m, distance "
               f"{m['distance']:+.3f} m, landing_force {m['landing_force']:.0f} N, jumps {m['jumps']}, success "
               f"{m['success']} ({reason})")
+    print("drop test: the robot at its homing pose, lifted and let fall; the landing's peak force per foot in contact "
+          "and the bounces after it (flights of >= 50 ms rising 2 cm)")
+    for drop in (0.3, 0.6):
+        for soft in (False, True):
+            cells = [f"{name} {m['landing_force']:4.0f} N, {m['jumps']} bounces" for name, m in
+                     (("rigid", drop_test(False, drop, soft)), ("springs", drop_test(True, drop, soft)))]
+            print(f"  {drop:.2f} m, {'landing gains' if soft else 'own gains    '}: {' | '.join(cells)}")

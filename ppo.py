@@ -10,8 +10,8 @@ The network sees the flight flag b (16-D observation) and acts alone: no selecto
 
 PPO (Schulman et al. 2017) trains the policy of Eq. (2), a network NN(s), per update:
     collect >= rollout_steps transitions (whole episodes) with pi_old
-    A_t = GAE(gamma, lambda), R_t = A_t + V(s_t)        an early end is a true end (V(s_T) = 0);
-                                                        the time limit bootstraps with V(s_T)
+    A_t = GAE(gamma, lambda), R_t = A_t + V(s_t)        an early end is a true end (V(s_T) = 0); so is the
+                                                        time limit where it pays an end bonus; else V(s_T)
     for epochs, for minibatches:  L = -min(rho A, clip(rho, 1 - eps, 1 + eps) A) + vf_coef (V - R)^2
                                   rho = pi(a|s) / pi_old(a|s); eps = clip, lambda = gae_lambda
 Every select_every updates the mean policy is scored on fixed episodes; policy.npz keeps the best one, and
@@ -133,6 +133,13 @@ def gae(rewards_, values, last_value, gamma, lam):
     return adv, adv + values
 
 
+def last_value(task, truncated, v_T):
+    """GAE's V(s_T): 0 after an early end (a true end); at the time limit V(s_T), unless the task pays its end bonus
+    there (rewards.TIME_LIMIT_BONUS). Then the time limit is the task's end too: V(s_T), extrapolated from states whose
+    value holds the bonus, would count it a second time."""
+    return v_T if truncated and task not in rewards.TIME_LIMIT_BONUS else 0.0
+
+
 def ppo_loss(new_logp, old_logp, adv, clip):
     """Clipped surrogate (Schulman et al. 2017): -mean(min(rho A, clip(rho, 1 - eps, 1 + eps) A))."""
     ratio = torch.exp(new_logp - old_logp)
@@ -202,7 +209,8 @@ class RolloutWorker:
                 terms[k] = terms.get(k, 0.0) + v
         out = {k: np.array(v) for k, v in zip(keys, zip(*steps))}
         s = np.clip((obs - mean) / std, -10.0, 10.0)
-        out["last_value"] = float(mlp_forward(critic, self.critic_input(s, info))[0]) if truncated else 0.0
+        v_T = float(mlp_forward(critic, self.critic_input(s, info))[0])
+        out["last_value"] = last_value(self.c["task"], truncated, v_T)
         out["episode"] = {"return": ep_return, **{k: info["metrics"][k] for k in EPISODE_METRICS},
                           **{k: terms.get(k, 0.0) for k in REWARD_TERMS}}
         return out
@@ -225,22 +233,26 @@ def select_score(pool, model, norm, cfg):
     return episode_means(collect(pool, model, norm, "select", seeds))["return"]
 
 
-def behaviour_cloning(cfg, model, norm, pool):
+def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
     """Not in the paper: the actor's mean regressed onto the stage-1 actions in DAgger rounds (Ross et al. 2011),
     each refitting on all data so far (cloned alone, the network lets a knee touch the ground; PPO then makes it land
-    safely: jump in place, springs). With bc_select the best-scored round's network and normaliser are kept and its
-    score returned: a refit can lose what the round before learnt (back-flip rounds 10-15: 58, 1, 75, 63, 30, 25 %)."""
-    t0, raws, targets, best = time.time(), [], [], None
+    safely). With bc_select the best-scored round's network and normaliser are kept and its score returned: a refit
+    can lose what the round before learnt (NOTES: "Cloning"). bc: the cloning's state (round, data, optimiser, best
+    round), which checkpoint() saves after each round; a resumed run goes on with the next round."""
+    t0 = time.time()
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
-    for k in range(cfg.bc_rounds):
+    if "optimizer" in bc:
+        bc_opt.load_state_dict(bc["optimizer"])
+    for k in range(bc["round"], cfg.bc_rounds):
         seeds = (common.train_seed(cfg.seed, "ppo_rollout", 0, k, j) for j in itertools.count())
         parts = collect(pool, model, norm, "student" if k else "teacher", seeds,
                         math.ceil(cfg.bc_steps / cfg.bc_rounds))
-        raws.append(np.concatenate([p["obs_raw"] for p in parts]))
-        targets.append(np.concatenate([p["a_ars"] for p in parts]))
-        norm.update(raws[-1])
-        obs = torch.as_tensor(norm(np.concatenate(raws)), dtype=torch.float32)
-        target = torch.as_tensor(np.concatenate(targets), dtype=torch.float32)
+        new = [torch.as_tensor(np.concatenate([p[key] for p in parts])) for key in ("obs_raw", "a_ars")]  # float64
+        bc["obs_raw"], bc["a_ars"] = (torch.cat([bc[key], x]) if key in bc else x for key, x in zip(("obs_raw",
+                                                                                                      "a_ars"), new))
+        norm.update(new[0].numpy())
+        obs = torch.as_tensor(norm(bc["obs_raw"].numpy()), dtype=torch.float32)
+        target = bc["a_ars"].float()
         n_batches = cfg.bc_epochs * math.ceil(len(obs) / cfg.minibatch)  # what minibatches() yields
         for i, idx in enumerate(minibatches(cfg, len(obs), cfg.bc_epochs, 0, k)):
             bc_opt.param_groups[0]["lr"] = 1e-3 * (1 - cfg.bc_decay * i / n_batches)  # bc_decay: 1e-3 to 0
@@ -255,14 +267,20 @@ def behaviour_cloning(cfg, model, norm, pool):
         if cfg.bc_select:
             s = select_score(pool, model, norm, cfg)
             line += f", scored {s:.3f}"
-            if best is None or s > best[0]:
-                best = (s, k, copy.deepcopy(model.actor.state_dict()), norm.n, norm.mean.copy(), norm.m2.copy())
+            if "best_score" not in bc or s > bc["best_score"]:
+                bc |= {"best_score": s, "best_round": k, "best_actor": copy.deepcopy(model.actor.state_dict()),
+                       "best_norm_n": norm.n, "best_norm_mean": torch.tensor(norm.mean),
+                       "best_norm_m2": torch.tensor(norm.m2)}
         print(f"{line}, {time.time() - t0:.0f} s", flush=True)
-    if best is not None:
-        s, k, state, norm.n, norm.mean, norm.m2 = best
-        model.actor.load_state_dict(state)
-        print(f"behaviour cloning keeps round {k + 1}'s network (scored {s:.3f})", flush=True)
-        return s
+        bc |= {"round": k + 1, "optimizer": bc_opt.state_dict()}
+        if k + 1 < cfg.bc_rounds:  # the last round's state goes with the fine-tuning's first checkpoint
+            checkpoint()
+    if "best_score" in bc:
+        model.actor.load_state_dict(bc["best_actor"])
+        norm.n, norm.mean, norm.m2 = bc["best_norm_n"], bc["best_norm_mean"].numpy(), bc["best_norm_m2"].numpy()
+        print(f"behaviour cloning keeps round {bc['best_round'] + 1}'s network (scored {bc['best_score']:.3f})",
+              flush=True)
+        return bc["best_score"]
 
 
 def learn(cfg, model, opt, parts, update):
@@ -320,22 +338,27 @@ def train(cfg):
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
     st = dict(update=0, env_steps=0, wall_time=0.0, best_score=-math.inf, best_update=0, scores=[])  # checkpointed
+    bc = dict(round=0)  # the cloning's state, checkpointed until the cloning is done
     path = functools.partial(os.path.join, run_dir)
     if resuming:
         ck = torch.load(path("checkpoint.pt"), map_location="cpu", weights_only=True)
         model.load_state_dict(ck.pop("model"))
         opt.load_state_dict(ck.pop("optimizer"))
         norm.n, norm.mean, norm.m2 = int(ck.pop("norm_n")), ck.pop("norm_mean").numpy(), ck.pop("norm_m2").numpy()
+        bc = ck.pop("cloning", None) or dict(round=cfg.bc_rounds)  # none: the cloning was done
         st.update(ck)
-        print(f"resuming {run_dir} at update {st['update']}, {st['env_steps']} env steps", flush=True)
+        where = (f"cloning round {bc['round'] + 1}" if bc["round"] < cfg.bc_rounds and cfg.bc_steps else
+                 f"update {st['update']}, {st['env_steps']} env steps")
+        print(f"resuming {run_dir} at {where}", flush=True)
     rows = common.read_progress(path("progress.csv"), "update", st["update"])
     t_start = time.time() - st["wall_time"]
 
-    def save_checkpoint():
+    def save_checkpoint(cloning=None):  # cloning: the cloning's state, while it runs
         st["wall_time"] = time.time() - t_start
         buf = io.BytesIO()  # serialised in memory first: a full disk fails in write_file, which names the file
         torch.save({"model": model.state_dict(), "optimizer": opt.state_dict(), "norm_n": norm.n,
-                    "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2)} | st, buf)
+                    "norm_mean": torch.tensor(norm.mean), "norm_m2": torch.tensor(norm.m2)} | st
+                   | ({"cloning": cloning} if cloning else {}), buf)
         common.write_file(path("checkpoint.pt"), lambda f: f.write(buf.getvalue()))
 
     def keep(score):  # policy.npz: the best-scored network so far (the latest before any scoring)
@@ -346,8 +369,9 @@ def train(cfg):
 
     worker = functools.partial(RolloutWorker, config, stage1_params, go1_env.stage1_switches(stage1_meta["config"]))
     with common.WorkerPool(cfg.workers, worker, RolloutWorker.episode) as pool:
-        if cfg.bc_steps > 0 and not resuming:
-            if (clone_score := behaviour_cloning(cfg, model, norm, pool)) is not None:  # the first candidate: update 0
+        if cfg.bc_steps > 0 and bc["round"] < cfg.bc_rounds:
+            clone_score = behaviour_cloning(cfg, model, norm, pool, bc, functools.partial(save_checkpoint, bc))
+            if clone_score is not None:  # the first candidate: update 0
                 st["scores"] = [clone_score]
                 keep(clone_score)
             save_checkpoint()  # a kill from here on resumes after the cloning

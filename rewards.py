@@ -53,18 +53,19 @@ STAGE2 = {
                          b=0.025,  # end bonus b (h_bar + d_bar) without early termination
                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
-    # the pronk: jump forward's r_h from h_min 0.45 m (0.29 m: 4 runs of 5 stood still) and end bonus, d_bar the travel
-    "pronk": dict(a_h=6.5e-3, h_min=0.45, h_max=1.0, b=0.5,  # h_max, b chosen here (b = 0: seed 1 tilted over, 5 %)
+    # the pronk: r_h from h_min 0.45 m pays the flight above any stance (NOTES: "The pronk's stage 2")
+    "pronk": dict(a_h=0.05, h_min=0.45, h_max=1.0,  # r_h on trunk height z [m] (chosen here: jump in place's a_h)
+                  b=0.5,  # end bonus b h_bar without early termination (chosen here; travel is r_j's)
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                   a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
-                  # r_j = w_j per landed jump with p_sj >= good (chosen here; p_sj is STAGE1["pronk"]'s); with w_j 0.05
-                  # standing still for 6 s earned more than the stage-1 pronk (measured)
-                  w_j=1.0, l_j=0.5, good=0.5,
-                  d_bonus_max=12.0),  # the bonus pays d_bar up to 12 m (chosen here): uncapped, seed 3 fell 15 %
+                  w_j=1.0, l_j=0.5, good=0.5),  # r_j per landed jump with p_sj >= good (chosen here; STAGE1's p_sj)
     "backflip": dict(a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
                      a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
                      w_bonus=1.0),  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
 }
+
+# the tasks whose stage-2 r_bonus is paid when the time limit is reached: for them the time limit ends the task
+TIME_LIMIT_BONUS = ("jump_forward", "pronk", "backflip")
 
 
 # --- shared helpers ------------------------------------------------------------------------------
@@ -191,13 +192,11 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
         terms["r_bonus"] = c["w_bonus"] * h_bar * normalise(max_back_pitch, 2 * math.pi) if done and not early else 0.0
     elif task == "jump_in_place":  # Eq. (12): the end penalty -m h_bar on early termination
         terms |= {"r_d": r_d_jip(drift, h_bar, c), "r_bonus": -c["m"] * h_bar if done and early else 0.0}
+    elif task == "pronk":  # Eq. (15): r_p and r_j in place of r_d; the bonus b h_bar: r_j pays each jump's length
+        p_j = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
+        terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_j, c), "r_bonus": c["b"] * h_bar if done and not early else 0.0}
     else:  # Eq. (12): the end bonus b (h_bar + d_bar) without early termination
-        if task == "pronk":  # not in the paper: r_p and r_j for r_d (one jump's term; r_j pays each jump's length)
-            p_j = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
-            terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_j, c)}
-        else:
-            terms["r_d"] = r_d_jf(forward, c)
-        terms["r_bonus"] = c["b"] * (h_bar + min(d_bar, c.get("d_bonus_max", d_bar))) if done and not early else 0.0
+        terms |= {"r_d": r_d_jf(forward, c), "r_bonus": c["b"] * (h_bar + d_bar) if done and not early else 0.0}
     return sum(terms.values()), terms
 
 

@@ -671,6 +671,31 @@ def test_gae_against_definition(last):
     assert ret == pytest.approx(adv + v)
 
 
+@pytest.mark.parametrize("task", ["jump_in_place", "pronk"])
+def test_an_end_bonus_paid_at_the_time_limit_is_counted_once(task):
+    import ppo
+    gamma, v_T, bonus = 0.9, 4.0, 1.0  # a three-step episode whose last step pays the end bonus
+    r, v = np.array([0.1, 0.2, bonus]), np.array([0.5, 0.6, 0.7])
+    _, ret = ppo.gae(r, v, ppo.last_value(task, True, v_T), gamma, 1.0)  # lambda 1: R_t is the discounted sum
+    once = [0.1 + gamma * 0.2 + gamma ** 2 * bonus, 0.2 + gamma * bonus, bonus]
+    # the pronk pays its bonus at the time limit, which is its end; jump in place pays none there and bootstraps
+    tail = 0.0 if task in rewards.TIME_LIMIT_BONUS else v_T
+    assert ret == pytest.approx(np.array(once) + tail * gamma ** np.array([3, 2, 1]))
+    assert ppo.last_value(task, False, v_T) == 0.0  # an early end is a true end for every task
+    # and the rollout worker applies it: a critic that says 4 everywhere, an episode that reaches its time limit
+    worker = ppo.RolloutWorker(dict(ppo.config(task=task, init="x").__dict__, spring_params=None, rewards=None),
+                               {"W": np.zeros((6, OBS_DIM)), "b": np.zeros(6), "obs_mean": np.zeros(OBS_DIM),
+                                "obs_std": np.ones(OBS_DIM)})
+    worker.env.max_steps = 3
+    model = ppo.ActorCritic(critic_extra=ppo.PRIVILEGED if worker.c["critic_privileged"] else 0)
+    critic = ppo.numpy_weights(model.critic)
+    critic[-1] = (np.zeros_like(critic[-1][0]), np.array([v_T]))
+    out = worker.episode((ppo.numpy_weights(model.actor), critic, np.full(6, -5.0), np.zeros(16), np.ones(16),
+                          "select", 7))
+    worker.env.close()
+    assert len(out["rewards"]) == 3 and out["last_value"] == tail
+
+
 def test_clipped_loss_by_hand():
     import ppo
     import torch
@@ -1751,6 +1776,36 @@ def test_ppo_killed_at_any_update_and_resumed_is_the_uninterrupted_run(tmp_path)
     env = ppo.RolloutWorker(dict(saved, rewards=other), go1_env.load_policy(init)[0]).env
     assert env.reward_c == other and env.reward_c != rewards.STAGE2["jump_in_place"]
     env.close()
+
+
+def _cloning_round(run):  # the cloning rounds a checkpoint holds as done; -1: none, or the cloning is over
+    import torch
+    try:
+        return int(torch.load(run / "checkpoint.pt", weights_only=True)["cloning"]["round"])
+    except Exception:
+        return -1
+
+
+def test_ppo_killed_in_the_cloning_and_resumed_is_the_uninterrupted_run(tmp_path):
+    init = _stage1_file(tmp_path / "s1.npz")
+    flags = [*_ppo(init), "--bc-steps", "1500", "--bc-rounds", "3", "--bc-epochs", "2", "--bc-select", "--bc-decay",
+             "--select-every", "1", "--select-episodes", "1", "--finetune-steps", "512", "--rollout-steps", "256",
+             "--minibatch", "64", "--epochs", "1", "--workers", "1"]
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
+    for attempt in range(3):  # a very slow machine may finish the cloning before the kill lands
+        proc = subprocess.Popen(_command(*flags, "--run-dir", str(cut), "--overwrite"), cwd=HERE,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+        _kill_when(proc, lambda: _cloning_round(cut) >= 1)
+        if _cloning_round(cut) in (1, 2):
+            break
+    done = _cloning_round(cut)
+    assert done in (1, 2)
+    out = run_script(*flags, "--run-dir", str(cut), "--resume")
+    assert out.returncode == 0, out.stderr
+    assert f"resuming {cut} at cloning round {done + 1}" in out.stdout
+    assert f"behaviour cloning round {done}/3" not in out.stdout and "behaviour cloning round 3/3" in out.stdout
+    _same_stage2_files(whole, cut)
 
 
 def test_a_run_killed_before_its_first_checkpoint_starts_again_on_resume(tmp_path):
