@@ -53,8 +53,8 @@ RECIPES = {
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
     "backflip": SEARCH | dict(max_env_steps=1_800_000),
 }
-DEFAULTS = common.RUN | dict(eval_episodes=2)  # episodes of the policy itself per iteration (logged only)
-FLAGS = tuple(common.RUN)  # the run's settings are flags; the recipe's and eval_episodes are set with --set
+DEFAULTS = common.RUN
+FLAGS = tuple(common.RUN)  # the run's settings are flags; the recipe's are set with --set
 config = functools.partial(common.settings, DEFAULTS, RECIPES, FLAGS)  # e.g. config(task="pronk", seed=2)
 
 
@@ -160,7 +160,7 @@ class Search:
 
 
 def iterate(cfg, pool, search, c):
-    """One ARS iteration of search c (the algorithm above); -> (the 2N returns, eval results, env steps)."""
+    """One ARS iteration of search c (the algorithm above); -> (the 2N returns, their episodes' metrics, env steps)."""
     theta, norm = search.theta, search.norm
     # the directions come from (seed, search, iteration): a resumed run needs no RNG state
     deltas = np.random.default_rng([cfg.seed, c, search.iteration]).standard_normal((cfg.n_directions, theta.size))
@@ -168,10 +168,7 @@ def iterate(cfg, pool, search, c):
     jobs = [(policy_params(theta + sign * cfg.delta_std * deltas[k], mean, std, cfg.hidden),
              common.train_seed(cfg.seed, "ars_train", c, search.iteration, 2 * k + i))
             for k in range(cfg.n_directions) for i, sign in enumerate((+1.0, -1.0))]
-    jobs += [(policy_params(theta, mean, std, cfg.hidden),
-              common.train_seed(cfg.seed, "ars_eval", c, search.iteration, e)) for e in range(cfg.eval_episodes)]
-    results = pool.run(jobs)
-    train_res, eval_res = results[:2 * cfg.n_directions], results[2 * cfg.n_directions:]
+    train_res = pool.run(jobs)
     returns = np.array([r["return"] for r in train_res])  # (2N,) r_1+, r_1-, r_2+, ...
     bad = f"at iteration {search.iteration + 1}; the last good checkpoint is kept"
     if not np.all(np.isfinite(returns)):
@@ -185,17 +182,17 @@ def iterate(cfg, pool, search, c):
     search.theta, search.iteration = theta, search.iteration + 1
     steps = sum(r["steps"] for r in train_res)
     search.steps += steps
-    return returns, eval_res, steps
+    return returns, [r["metrics"] for r in train_res], steps
 
 
-PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return", "max_return", "eval_return",
-                   "max_height", "distance", "success", "select_return", "select_success"]
+PROGRESS_FIELDS = ["search", "iteration", "env_steps", "wall_time", "mean_return", "max_return", "max_height",
+                   "distance", "success", "select_return", "select_success"]
 
 
 def train(cfg):
     common.check_settings(
         cfg, ("n_directions", "n_top", "max_env_steps", "step_size", "delta_std", "restarts", "select_every",
-              "select_episodes"), ("workers", "eval_episodes"), rules=(
+              "select_episodes"), ("workers",), rules=(
             (not 0.0 < cfg.restart_frac * cfg.restarts <= 1.0, "the restarts must fit the budget: restarts x "
              f"restart_frac = {cfg.restarts} x {cfg.restart_frac} = {cfg.restarts * cfg.restart_frac:g}, at most 1"),
             (cfg.n_top > cfg.n_directions, f"n_top ({cfg.n_top}) cannot exceed n_directions ({cfg.n_directions})")))
@@ -221,10 +218,10 @@ def train(cfg):
         best_at = tuple(int(v) for v in ck["best_at"])
         print(f"resuming {run_dir} at {env_steps} env steps", flush=True)
     rows = common.read_progress(path("progress.csv"), "env_steps", env_steps)
-    print(f"columns: R = sparse return of the perturbed policies (mean, max); eval = the policy itself on "
-          f"{cfg.eval_episodes} noisy episodes: height = highest trunk height (standing: "
-          f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success; select = the score on "
-          f"{cfg.select_episodes} fixed episodes, the best kept", flush=True)
+    print(f"columns: R = sparse return of the perturbed policies (mean, max), height = their highest trunk height "
+          f"(standing: {go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success, means; select = the "
+          f"policy's score on {cfg.select_episodes} fixed episodes, the best kept; steps: every simulated step, "
+          f"the scoring's too", flush=True)
     work = functools.partial(rollout, switches=go1_env.stage1_switches(vars(cfg)))
     make = functools.partial(make_env, cfg, reward_c=config["rewards"])
     t_start = time.time() - wall_offset
@@ -234,15 +231,11 @@ def train(cfg):
             c = next((c for c, s in enumerate(searches) if s.steps < restart_budget),
                      max(range(len(searches)), key=lambda c: (searches[c].best_score, -c)))
             search = searches[c]
-            returns, eval_res, steps = iterate(cfg, pool, search, c)
+            returns, metrics, steps = iterate(cfg, pool, search, c)
             env_steps += steps
-            row = {"search": c, "iteration": search.iteration, "env_steps": env_steps,
-                   "wall_time": round(time.time() - t_start, 2), "mean_return": float(returns.mean()),
-                   "max_return": float(returns.max())}
-            if eval_res:
-                row.update(eval_return=float(np.mean([r["return"] for r in eval_res])),
-                           **{k: float(np.mean([r["metrics"][k] for r in eval_res]))
-                              for k in ("max_height", "distance", "success")})
+            row = {"search": c, "iteration": search.iteration, "mean_return": float(returns.mean()),
+                   "max_return": float(returns.max()),
+                   **{k: float(np.mean([m[k] for m in metrics])) for k in ("max_height", "distance", "success")}}
             # not in the paper: keep the best of the scored iterates, not the last one. ARS scores each
             # direction on a single noisy episode, and the last iterate can sit on the edge of a failure
             # (a knee touching the ground in 40 % of noise seeds, measured).
@@ -250,6 +243,8 @@ def train(cfg):
             if search.iteration % cfg.select_every == 0 or last:
                 params = policy_params(search.theta, search.norm.mean, search.norm.std, cfg.hidden)
                 sel = pool.run([(params, s) for s in select_seeds(cfg.seed, cfg.select_episodes)])
+                scored = sum(r["steps"] for r in sel)  # counted in the budget, and in the search's share of it
+                env_steps, search.steps = env_steps + scored, search.steps + scored
                 row["select_return"] = float(np.mean([r["return"] for r in sel]))
                 row["select_success"] = float(np.mean([r["metrics"]["success"] for r in sel]))
                 search.best_score = max(search.best_score, row["select_return"])
@@ -257,6 +252,7 @@ def train(cfg):
                     best_score, best_at = row["select_return"], (c, search.iteration)
                     go1_env.save_policy(path("policy.npz"), params, 1, cfg.task, cfg.robot, config | {
                         "selected_search": c, "selected_iteration": search.iteration, "selected_score": best_score})
+            row |= {"env_steps": env_steps, "wall_time": round(time.time() - t_start, 2)}
             rows.append(row)
             common.write_progress(path("progress.csv"), PROGRESS_FIELDS, rows)
             arrays = {k: v for i, s in enumerate(searches) for k, v in s.state(i).items()}
@@ -265,8 +261,7 @@ def train(cfg):
                 f, env_steps=np.array(env_steps), wall_time=np.array(wall), best_score=np.array(best_score),
                 best_at=np.array(best_at), **arrays))
             eta = wall / max(env_steps, 1) * max(cfg.max_env_steps - env_steps, 0)
-            ev = (f" | eval {row['eval_return']:.3f} height {row['max_height']:.3f} m d {row['distance']:+.3f} m "
-                  f"ok {row['success']:.0%}") if eval_res else ""
+            ev = f" height {row['max_height']:.3f} m d {row['distance']:+.3f} m ok {row['success']:.0%}"
             sel = (f" | select {row['select_return']:.3f} (best {best_score:.3f} @ {best_at[0]}:{best_at[1]})"
                    if "select_return" in row else "")
             print(f"search {c} it {search.iteration:4d} | steps {env_steps:9d} | R mean {row['mean_return']:.3f} "

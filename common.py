@@ -91,7 +91,7 @@ def main(script, train, argv, description, defaults, recipes, flags, help_=None)
 
 # --- training seeds: a hash of (run seed, role, index, ...), 64 bits with the top bit set ----------
 # evaluate.py's episodes have small seeds (1000-1019, 5000-5049): no training or selection episode replays one.
-ROLES = ("ars_train", "ars_eval", "ars_select", "ppo_rollout", "ppo_select", "ppo_learner", "ars_init")
+ROLES = ("ars_train", "ars_select", "ppo_rollout", "ppo_select", "ppo_learner", "ars_init")
 
 
 def train_seed(seed, role, *index):

@@ -16,7 +16,7 @@ import numpy as np
 import common
 import go1_env
 
-SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps", "success", "return")
+SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps", "hops", "success", "return")
 COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force", " [N]", 0), ("jumps", "", 1),
             ("success", "", 2))
 GIF_FPS, GIF_SIZE = 25, (320, 240)

@@ -35,6 +35,7 @@ import math
 import os
 import sys
 import tempfile
+import time
 from dataclasses import asdict, replace
 from types import SimpleNamespace
 
@@ -701,6 +702,22 @@ def open_loop_jump(springs):
             break
     env.close()
     return info["metrics"], info["reason"]
+
+
+def policy_steps_per_second(seconds=3.0):
+    """This machine's speed: policy steps per second of one Go1Env (springs, jump in place) holding its homing pose,
+    stepped for about `seconds` (run_all.sh times it at its start)."""
+    env = Go1Env("jump_in_place", obs_noise=False)
+    env.reset()
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        env.step(env.home_action)
+        n += 1
+        if env.t >= env.max_steps:
+            env.reset()
+    rate = n / (time.perf_counter() - t0)
+    env.close()
+    return rate
 
 
 def drop_test(springs, drop=0.3, soft_gains=False, seconds=1.0):

@@ -50,7 +50,7 @@ torch.set_num_threads(1)
 # the rigid jump in place learned a second jump that crashed 80 % of the time).
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
-            critic_privileged=False, h_until_landing=True, bc_decay=False)
+            critic_privileged=False, h_until_landing=True, bc_decay=False, critic_warmup=0)
 # Stage 1's jump forward, pronk and flip fail under the cloning's action noise (0.05: jump forward springs seed 2
 # from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip at 0.01: 61 %), and their clones learned the
 # failures: cloned without noise, the best-scored round kept.
@@ -163,8 +163,8 @@ def early_stop(scores, patience):
 # --- rollouts: one whole episode per job -----------------------------------------------------------
 EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")
 REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
-PROGRESS_FIELDS = ["update", "env_steps", "wall_time", "mean_return", *REWARD_TERMS, "imitation_error",
-                   *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "select_return"]
+PROGRESS_FIELDS = ["update", "env_steps", "sim_steps", "wall_time", "mean_return", *REWARD_TERMS,
+                   "imitation_error", *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "select_return"]
 
 
 class RolloutWorker:
@@ -228,9 +228,11 @@ def episode_means(parts):  # the mean over a rollout's episodes of each of their
 
 
 def select_score(pool, model, norm, cfg):
-    """Mean dense return of the mean action on select_episodes fixed episodes (seeds of their own)."""
+    """Mean dense return of the mean action on select_episodes fixed episodes (seeds of their own); -> (it, their
+    env steps)."""
     seeds = [common.train_seed(cfg.seed, "ppo_select", e) for e in range(cfg.select_episodes)]
-    return episode_means(collect(pool, model, norm, "select", seeds))["return"]
+    parts = collect(pool, model, norm, "select", seeds)
+    return episode_means(parts)["return"], sum(len(p["rewards"]) for p in parts)
 
 
 def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
@@ -251,6 +253,7 @@ def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
         bc["obs_raw"], bc["a_ars"] = (torch.cat([bc[key], x]) if key in bc else x for key, x in zip(("obs_raw",
                                                                                                       "a_ars"), new))
         norm.update(new[0].numpy())
+        bc["sim_steps"] = bc.get("sim_steps", 0) + len(new[0])
         obs = torch.as_tensor(norm(bc["obs_raw"].numpy()), dtype=torch.float32)
         target = bc["a_ars"].float()
         n_batches = cfg.bc_epochs * math.ceil(len(obs) / cfg.minibatch)  # what minibatches() yields
@@ -265,8 +268,9 @@ def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
         line = (f"behaviour cloning round {k + 1}/{cfg.bc_rounds}: {obs.shape[0]} steps, action error {err:.3f}, "
                 f"{'stage 1' if k == 0 else 'network'} drove: h {drove['max_height']:.3f} m, ok {drove['success']:.0%}")
         if cfg.bc_select:
-            s = select_score(pool, model, norm, cfg)
+            s, steps = select_score(pool, model, norm, cfg)
             line += f", scored {s:.3f}"
+            bc["sim_steps"] += steps
             if "best_score" not in bc or s > bc["best_score"]:
                 bc |= {"best_score": s, "best_round": k, "best_actor": copy.deepcopy(model.actor.state_dict()),
                        "best_norm_n": norm.n, "best_norm_mean": torch.tensor(norm.mean),
@@ -296,7 +300,8 @@ def learn(cfg, model, opt, parts, update):
         pg = ppo_loss(pi.log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
         v = ((model.critic(crit_b[idx]).squeeze(-1) - ret_b[idx]) ** 2).mean()
         opt.zero_grad()
-        (pg + cfg.vf_coef * v).backward()  # L of the box above
+        # L of the box above; in the first critic_warmup updates V alone learns, and the actor stays the clone
+        (cfg.vf_coef * v + (pg if update > cfg.critic_warmup else 0.0)).backward()
         nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
         opt.step()
         losses.append((pg.item(), v.item()))
@@ -321,7 +326,7 @@ def save_policy(path, model, norm, task, robot, config):
 def train(cfg):
     common.check_settings(
         cfg, ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip", "finetune_steps"),
-        ("bc_steps", "bc_epochs", "bc_noise", "select_every", "patience", "workers"), rules=(
+        ("bc_steps", "bc_epochs", "bc_noise", "select_every", "patience", "workers", "critic_warmup"), rules=(
             (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
             (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and select_every "
              "(the fine-tuned networks must be scored too)"),
@@ -337,7 +342,8 @@ def train(cfg):
     model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
-    st = dict(update=0, env_steps=0, wall_time=0.0, best_score=-math.inf, best_update=0, scores=[])  # checkpointed
+    # checkpointed; env_steps: fine-tuning's (its budget), sim_steps: every simulated step, cloning and scoring too
+    st = dict(update=0, env_steps=0, sim_steps=0, wall_time=0.0, best_score=-math.inf, best_update=0, scores=[])
     bc = dict(round=0)  # the cloning's state, checkpointed until the cloning is done
     path = functools.partial(os.path.join, run_dir)
     if resuming:
@@ -371,6 +377,7 @@ def train(cfg):
     with common.WorkerPool(cfg.workers, worker, RolloutWorker.episode) as pool:
         if cfg.bc_steps > 0 and bc["round"] < cfg.bc_rounds:
             clone_score = behaviour_cloning(cfg, model, norm, pool, bc, functools.partial(save_checkpoint, bc))
+            st["sim_steps"] = bc["sim_steps"]
             if clone_score is not None:  # the first candidate: update 0
                 st["scores"] = [clone_score]
                 keep(clone_score)
@@ -388,14 +395,18 @@ def train(cfg):
             if not cfg.bc_steps:  # after a cloning the normaliser stays the clone's (see RECIPES)
                 norm.update(obs_raw)
             st["env_steps"] += len(obs_raw)
+            st["sim_steps"] += len(obs_raw)
             means = episode_means(parts)  # the return (mean_return below), the metrics and the reward terms
             row = {"update": st["update"], "env_steps": st["env_steps"], "wall_time": round(time.time() - t_start, 2),
                    "mean_return": means.pop("return"), "episodes": len(parts), "pg_loss": pg_loss, "v_loss": v_loss,
                    "imitation_error": float(np.concatenate([p["imit_err"] for p in parts]).mean()),
                    "policy_std": float(model.log_std.detach().exp().mean()), **means}
-            if cfg.select_every and (st["update"] % cfg.select_every == 0 or st["env_steps"] >= cfg.finetune_steps):
-                row["select_return"] = select_score(pool, model, norm, cfg)
+            if cfg.select_every and st["update"] > cfg.critic_warmup and (
+                    st["update"] % cfg.select_every == 0 or st["env_steps"] >= cfg.finetune_steps):
+                row["select_return"], steps = select_score(pool, model, norm, cfg)
                 st["scores"].append(row["select_return"])
+                st["sim_steps"] += steps
+            row["sim_steps"] = st["sim_steps"]
             if st["best_score"] == -math.inf or row.get("select_return", -math.inf) > st["best_score"]:
                 keep(row.get("select_return"))  # before the first scoring: the latest network
             rows.append(row)

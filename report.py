@@ -5,6 +5,7 @@ curves, trunk trajectories (Fig. 5) and the pronk's limit cycle (Fig. 6).
     python report.py results     # reads results/<motion>/seed<k>/{eval_*.json, *_progress.csv}
 """
 import argparse
+import contextlib
 import csv
 import glob
 import json
@@ -16,16 +17,17 @@ from matplotlib.figure import Figure
 import common
 from evaluate import spread
 
-# paper Table I, ARS+DRL: the means of max height [m] and distance [m]
-PAPER = {("jump_in_place", "springs"): (1.206, 0.069), ("jump_in_place", "rigid"): (1.045, 0.207),
-         ("jump_forward", "springs"): (1.100, 1.301), ("jump_forward", "rigid"): (0.995, 1.057)}
+# paper Table I, ARS+DRL: the means of max height [m], distance [m] and largest landing force [N]
+PAPER = {("jump_in_place", "springs"): (1.206, 0.069, 799), ("jump_in_place", "rigid"): (1.045, 0.207, 871),
+         ("jump_forward", "springs"): (1.100, 1.301, 796), ("jump_forward", "rigid"): (0.995, 1.057, 800)}
 ORDER = ["jump_in_place_springs", "jump_in_place_rigid", "jump_forward_springs", "jump_forward_rigid", "pronk_springs",
          "backflip_springs", "backflip_rigid", "jump_in_place_springs_rand", "jump_forward_springs_rand"]
 JUMPS = (("jump_in_place", "max_height"), ("jump_forward", "distance"))  # each jump and the figure it is judged by
 TARGET_SEEDS = (1, 2, 3)  # the targets hold over these training seeds
 SEED_FILES = {"": "eval_{}.json", "rand_": "eval_{}_rand.json", "progress_": "{}_progress.csv"}
 STAGES = ("stage1", "stage2")
-TABLE_I = {"max_height": "{:.3f}", "distance": "{:.3f}", "landing_force": "{:.0f}", "success": "{:.0%}"}  # its columns
+TABLE_I = {"max_height": "{:.3f}", "distance": "{:.3f}", "landing_force": "{:.0f}", "hops": "{:.1f}",
+           "success": "{:.0%}"}  # its columns; hops: the counted flights after the first one
 
 
 def load(path):
@@ -43,6 +45,9 @@ def collect(results_dir):
         motion, seed = d.split(os.sep)[-3], os.path.basename(d[:-1])[4:]
         entry = {prefix + stage: load(os.path.join(d, name.format(stage)))
                  for stage in STAGES for prefix, name in SEED_FILES.items()}
+        with contextlib.suppress(OSError, KeyError, ValueError):  # the kept update, from the stage-2 file's header
+            with np.load(os.path.join(d, "stage2.npz"), allow_pickle=False) as f:
+                entry["kept_update"] = json.loads(str(f["meta"]))["config"].get("selected_update")
         if seed.isdecimal() and any(entry.values()):
             out.setdefault(motion, {})[int(seed)] = entry
     return {name: dict(sorted(seeds.items())) for name, seeds in sorted(
@@ -50,10 +55,13 @@ def collect(results_dir):
 
 
 def pronk_stats(episodes):
-    """Means over episodes of the travel per jump and the apex spread of jumps 3+ (None where no episode has them)."""
+    """Means over episodes of the travel per jump, and the mean apex and apex spread of jumps 3+ (None where no
+    episode has them)."""
     travel = [e["distance"] / len(e["jump_distances"]) for e in episodes if e.get("jump_distances")]
-    apex = [float(np.std(e["apex_heights"][2:])) for e in episodes if len(e.get("apex_heights") or []) >= 4]
-    return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex_spread", apex))}
+    later = [e["apex_heights"][2:] for e in episodes if len(e.get("apex_heights") or []) >= 4]
+    apex, apex_spread = [float(np.mean(a)) for a in later], [float(np.std(a)) for a in later]
+    return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex", apex),
+                                                             ("apex_spread", apex_spread))}
 
 
 def per_seed(data, name, key, stage="stage2"):
@@ -61,7 +69,9 @@ def per_seed(data, name, key, stage="stage2"):
     out = {}
     for seed, entry in (data.get(name) or {}).items():
         if rep := entry[stage]:  # a seed without the jumps to measure fails the check, it is not missing
-            value = rep["summary"][key]["mean"] if key in rep["summary"] else pronk_stats(rep["episodes"])[key]
+            value = (rep["summary"][key]["mean"] if key in rep["summary"] else
+                     float(np.mean([e[key] for e in rep["episodes"]])) if key in rep["episodes"][0] else
+                     pronk_stats(rep["episodes"])[key])
             out[seed] = value if value is not None else float("inf") if key == "apex_spread" else 0.0
     return out
 
@@ -97,15 +107,32 @@ def acceptance(data):
         both = {s: (v, stage2["rigid"][s]) for s, v in stage2["springs"].items() if s in stage2["rigid"]}
         check(f"{task}: springs over rigid, medians of stage 2 {word}", f">= +{least:.0%}", both, least,
               lambda v: f"{v:+.1%}", gain)
+        force = {s: (v, r) for s, v in per_seed(data, f"{task}_springs", "landing_force").items()
+                 if (r := per_seed(data, f"{task}_rigid", "landing_force").get(s)) is not None}
+        check(f"{task}: springs' landing force over rigid's, medians of stage 2", "<= +0%", force, 0.0,
+              lambda v: f"{v:+.1%}", gain)
+    count, newtons = (lambda v: f"{v:.1f}"), (lambda v: f"{v:.2f}")
     for name, key, what, target, limit, shown, combine in (  # stage 2 of the pronk and the back-flip
-            ("pronk", "jumps", "jumps in 6 s: worst", ">= 5", 5, lambda v: f"{v:.1f}", min),
-            ("pronk", "travel", "travel per jump: worst", ">= 0.25 m", 0.25, metres, min),
+            ("pronk", "jumps", "jumps 0.10 m high in 6 s: worst", ">= 5", 5, count, min),
+            ("pronk", "apex", "mean apex of jumps 3+: worst", ">= 0.45 m", 0.45, metres, min),
+            ("pronk", "travel", "travel per jump: shortest", ">= 0.25 m", 0.25, metres, min),
+            ("pronk", "travel", "travel per jump: longest", "<= 0.8 m", 0.8, metres, max),
             ("pronk", "apex_spread", "apex spread, jumps 3+: worst", "<= 0.03 m", 0.03, metres, max),
             ("pronk", "success", "success: worst", ">= 90 %", 0.9, rate, min),
-            ("backflip", "success", "flips landed: median", ">= 80 %", 0.8, rate, median),
-            ("backflip", "success", "flips landed: worst", ">= 60 %", 0.6, rate, min)):
+            ("backflip", "success", "flips landed: median", ">= 85 %", 0.85, rate, median),
+            ("backflip", "success", "flips landed: worst", ">= 70 %", 0.7, rate, min)):
         check(f"{name}_springs, stage 2 {what} seed", target, per_seed(data, f"{name}_springs", key), limit, shown,
               combine)
+    flips = data.get("backflip_springs") or {}
+    check("backflip_springs: stage 2's kept update (0: the clone): the earliest seed", ">= 5",
+          {s: e.get("kept_update") or 0 for s, e in flips.items() if e["stage2"]}, 5, count, min)
+    one, two = (per_seed(data, "backflip_springs", "success", stage) for stage in STAGES)
+    check("backflip_springs: stage 2 lands at least stage 1's flips on every seed", ">= 0",
+          {s: v - one[s] for s, v in two.items() if s in one}, 0.0, lambda v: f"{v:+.0%} (the smallest change)")
+    v_loss = {s: max([float(r["v_loss"]) for name in data for r in (data[name].get(s) or {}).get("progress_stage2")
+                      or [] if r.get("v_loss")], default=None) for s in TARGET_SEEDS}
+    check("every stage-2 run: the largest value loss over its updates, the worst seed", "<= 5", v_loss, 5.0, newtons,
+          max)
     for task, floor in (("jump_in_place", 0.9), ("jump_forward", 0.8)):  # randomised robots, seed 1 only
         r, nominal = (per_seed(data, f"{task}_springs{x}", "success", "rand_stage2").get(1) for x in ("_rand", ""))
         shown = "-" if r is None else f"{r:.0%}" + ("" if nominal is None else f" (ARS+DRL {nominal:.0%})")
@@ -114,8 +141,51 @@ def acceptance(data):
     return rows
 
 
-def results_md(data):
-    """RESULTS.md's tables."""
+# --- the chain's own time (run_all.sh): wall time against the ideal, steps / (slots x one Go1Env's rate) -------
+CHAIN_TIME = "chain_time.csv"  # in the results folder: a row per stage the chain ran (stage, wall_s, steps, rate,
+# slots); a chain continued after a kill adds rows, and its time is their sum
+REFERENCE_RATE = 2000.0  # [policy steps/s] times are also given scaled to a machine where one Go1Env runs this fast
+
+
+def simulated_steps(run_dir, results_dir):
+    """Every environment step the chain's files record so far: each run's last env_steps (stage 1: every step) or
+    sim_steps (stage 2: the cloning's and the scoring's too), and each evaluation's episodes."""
+    total = 0
+    for path in glob.glob(os.path.join(run_dir, "*", "seed*", "stage[12]", "progress.csv")):
+        if rows := load(path):
+            total += int(float(rows[-1].get("sim_steps") or rows[-1]["env_steps"]))
+    for path in glob.glob(os.path.join(results_dir, "*", "seed*", "eval_*.json")):
+        total += sum(e["steps"] for e in load(path)["episodes"])
+    return total
+
+
+def chain_stage(stage, wall_s, steps, rate, slots, results_dir):
+    """One stage of the chain: a row of CHAIN_TIME, and its line: wall time, steps simulated, ideal time."""
+    ideal = steps / (slots * rate)
+    with open(os.path.join(results_dir, CHAIN_TIME), "a") as f:
+        f.write(("stage,wall_s,steps,rate,slots\n" if not f.tell() else "") + f"{stage},{wall_s},{steps},{rate},{slots}\n")
+    ratio = f", wall / ideal {wall_s / ideal:.2f}" if ideal else ""
+    print(f"== {stage}: {wall_s / 60:.1f} min, {steps / 1e6:.2f} M environment steps, ideal {ideal / 60:.1f} min "
+          f"({slots} x {rate:.0f} steps/s){ratio}", flush=True)
+
+
+def chain_table(results_dir):
+    """CHAIN_TIME's rows summed per stage, and the whole chain: rows of the report's table."""
+    rows, out = load(os.path.join(results_dir, CHAIN_TIME)), []
+    stages = list(dict.fromkeys(r["stage"] for r in rows))
+    for stage in stages + ["the chain"] if rows else []:
+        mine = [r for r in rows if stage in (r["stage"], "the chain")]
+        wall, steps = sum(float(r["wall_s"]) for r in mine), sum(int(r["steps"]) for r in mine)
+        ideal = sum(int(r["steps"]) / (int(r["slots"]) * float(r["rate"])) for r in mine)
+        scaled = sum(float(r["wall_s"]) * float(r["rate"]) / REFERENCE_RATE for r in mine)
+        rates = sorted({f"{float(r['rate']):.0f}" for r in mine})
+        out.append([stage, f"{wall / 60:.1f} min", f"{steps / 1e6:.2f} M", f"{ideal / 60:.1f} min",
+                    f"{wall / ideal:.2f}" if ideal else "-", f"{scaled / 60:.1f} min", " / ".join(rates)])
+    return out
+
+
+def results_md(data, results_dir=""):
+    """RESULTS.md's tables (the chain's time from results_dir's CHAIN_TIME)."""
     def table(caption, header, rows):  # header: the column names joined by " | "; rows: lists of cells
         return ["", caption, "", f"| {header} |", "|---" * (header.count("|") + 1) + "|",
                 *(f"| {' | '.join(map(str, row))} |" for row in rows)]
@@ -129,18 +199,20 @@ def results_md(data):
     for name, seeds in data.items():
         for stage in STAGES:
             if reps := [e[stage] for e in seeds.values() if e[stage]]:
-                paper = [f"{v:.3f}" for v in PAPER.get((reps[0]["task"], reps[0]["robot"]), ())] or ["-", "-"]
+                paper = [f"{v:.3f}" if v < 10 else f"{v:.0f}" for v in PAPER.get((reps[0]["task"], reps[0]["robot"]),
+                                                                                 ())] or ["-", "-", "-"]
                 motions.append([name, stage[-1], len(reps), *(spread([r["summary"][k]["mean"] for r in reps], f.format)
+                                                               if all(k in r["summary"] for r in reps) else "-"
                                                                for k, f in TABLE_I.items()), *paper])
         for seed, entry in seeds.items():
             for stage in [stage for stage in STAGES if entry[stage]]:  # the stages evaluated
                 s, p = entry[stage]["summary"], pronk_stats(entry[stage]["episodes"])
                 cols = [f"{s[k]['mean']:.{d}f} ± {s[k]['std']:.{d}f}" for k, d in
                         (("max_height", 3), ("distance", 3), ("landing_force", 0))] + [f"{s['jumps']['mean']:.1f}"]
-                cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith(("pronk", "backflip")) else "-"
+                cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith("pronk") else "-"
                          for k in ("travel", "apex_spread")]
                 each.append([name, seed, stage[-1], *cols, f"{s['success']['mean']:.0%}"])
-            budget.append([name, seed, *(f"{int(float(run[-1]['env_steps'])) / 1e6:.2f} M steps, "
+            budget.append([name, seed, *(f"{int(float(run[-1].get('sim_steps') or run[-1]['env_steps'])) / 1e6:.2f} M steps, "
                                          f"{float(run[-1]['wall_time']) / 60:.1f} min" if run else "-"
                                          for run in (entry["progress_stage1"], entry["progress_stage2"]))])
     for task, key in JUMPS:
@@ -157,8 +229,9 @@ def results_md(data):
     lines = ["# Results", *table(
         f"Measured by `evaluate.py` on the policy files in this folder, with observation noise: {nominal}, seeds "
         "that training never uses. Over training seeds: the median and [min, max] of the seeds' episode means. "
-        "Paper: Table I, ARS+DRL.", "motion | stage | seeds | max height [m] | distance [m] | landing force [N] | "
-        "success | paper height | paper distance", motions)]
+        "Paper: Table I, ARS+DRL. Landing force: the peak per foot in contact after a touchdown; hops: the counted "
+        "flights after the first.", "motion | stage | seeds | max height [m] | distance [m] | landing force [N] | "
+        "hops | success | paper height | paper distance | paper force", motions)]
     lines += table("Each seed (mean ± std over its evaluation episodes; for the pronk and the back-flip also the "
                    "travel per jump and the apex spread of jumps 3+):", "motion | seed | stage | max height [m] | "
                    "distance [m] | landing force [N] | jumps | travel per jump [m] | apex spread [m] | success", each)
@@ -172,9 +245,15 @@ def results_md(data):
                        "Fig. 7), training seed 1: ARS and ARS+DRL were trained on the nominal robot, ARS-r and "
                        "ARS+DRL-r on randomised ones.", "motion | policy | success | max height [m] | distance [m]",
                        rand)
-    lines += table("Training budget (steps and wall time of each run on 2 cores: one worker a run, most of them two "
-                   "runs at a time; stage 2's steps leave out the cloning):",
+    lines += table("Training budget (every simulated step, the scoring's and the cloning's too, and the wall time of "
+                   "each run on 2 cores: one worker a run, most of them two runs at a time):",
                    "motion | seed | stage 1 | stage 2", budget)
+    if chain := chain_table(results_dir):
+        lines += table("The chain's time (run_all.sh's own measure, each stage on 2 cores with nothing else running): "
+                       "its wall time against the ideal, its environment steps / (slots x the policy steps/s of one "
+                       f"Go1Env, timed at the chain's start), and scaled to a machine where one Go1Env runs "
+                       f"{REFERENCE_RATE:,.0f} steps/s:", "stage | wall time | env steps | ideal | wall / ideal | "
+                       "scaled | Go1Env [steps/s]", chain)
     return "\n".join(lines) + "\n"
 
 
@@ -235,7 +314,7 @@ def main(argv=None):
     for name, fig in figs.items():  # each written whole or not at all
         common.write_file(os.path.join(fig_dir, name), lambda f: fig.savefig(f, dpi=90, bbox_inches="tight"), kept="")
     names = [*figs] + sorted(glob.glob("*.gif", root_dir=fig_dir)) + sorted(glob.glob("*_strip.png", root_dir=fig_dir))
-    md = results_md(data) + "\n## Figures\n\n" + "\n".join(f"![{n}](figures/{n})" for n in names) + "\n"
+    md = results_md(data, args.results_dir) + "\n## Figures\n\n" + "\n".join(f"![{n}](figures/{n})" for n in names) + "\n"
     common.write_file(os.path.join(args.results_dir, "RESULTS.md"), lambda f: f.write(md.encode()), kept="")
     print(next(block for block in md.split("\n\n") if block.startswith("| motion | stage |")))  # the side-by-side table
     print(f"wrote {args.results_dir}/RESULTS.md and {len(names)} figures")

@@ -55,7 +55,7 @@ STAGE2 = {
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
     # the pronk: r_h from h_min 0.45 m pays the flight above any stance (NOTES: "The pronk's stage 2")
     "pronk": dict(a_h=0.05, h_min=0.45, h_max=1.0,  # r_h on trunk height z [m] (chosen here: jump in place's a_h)
-                  b=0.5,  # end bonus b h_bar without early termination (chosen here; travel is r_j's)
+                  b=3.0,  # end bonus b h_bar without early termination: about two good jumps (chosen here)
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                   a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
                   w_j=1.0, l_j=0.5, good=0.5),  # r_j per landed jump with p_sj >= good (chosen here; STAGE1's p_sj)

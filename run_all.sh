@@ -27,7 +27,7 @@ for m in $MOTIONS; do
   [[ "$m" = all || " $(echo $LINES1) " == *" ${m%_rand} "* ]] ||
     die "unknown motion '$m' in MOTIONS; choose from: $(echo $LINES1)"
 done
-EVAL="--episodes 20 --seed 1000" RAND="--randomize --episodes 50 --seed 5000"  # seeds training never uses
+EVAL="--episodes 20 --seed 1000" RAND="--randomize --episodes 100 --seed 5000"  # seeds training never uses
 if [ "$SMOKE" = 1 ]; then EVAL="--episodes 1 --seed 1000" RAND="--randomize --episodes 1 --seed 5000"; fi
 [ "$QUICK" != 1 ] || RAND=""  # the classroom run: the nominal robot only
 if [ "$DRY_RUN" != 1 ]; then mkdir -p "$RUN/eval" "$RESULTS_DIR"; fi
@@ -36,10 +36,23 @@ for s in $STAGES; do
 done
 want() { [[ " $STAGES " == *" $1 "* ]]; }
 motion() { [ "$MOTIONS" = all ] || [[ " $MOTIONS " == *" ${1%_rand} "* ]]; }  # _rand goes with its motion
-t0=$SECONDS
-took() { echo "== $1 took $((SECONDS - t0)) s (the chain so far: $SECONDS s)"; t0=$SECONDS; }
 # --- at most $SLOTS runs at a time in the background, each waited for by its pid -----------------------
 SLOTS=${SLOTS:-$(nproc)} failed=0 pids=()
+# --- the chain times itself: one Go1Env's speed here, then each stage's wall time against its ideal --------
+RATE=0
+if [ "$DRY_RUN" != 1 ] && [ "$SMOKE" != 1 ]; then
+  RATE=$(python -c 'import go1_env; print(round(go1_env.policy_steps_per_second(5.0)))')
+  echo "== this machine: one Go1Env runs $RATE policy steps/s; a stage's ideal time: its steps / ($SLOTS x $RATE)"
+fi
+steps() { python -c 'import sys, report; print(report.simulated_steps(*sys.argv[1:]))' "$RUN" "$RESULTS_DIR"; }
+t0=$SECONDS s0=0; [ "$RATE" = 0 ] || s0=$(steps)
+took() {  # took STAGE: its wall time, steps simulated and ideal time, printed and added to the results' CHAIN_TIME
+  if [ "$RATE" = 0 ]; then echo "== $1 took $((SECONDS - t0)) s"; t0=$SECONDS; return; fi
+  local now; now=$(steps)
+  python -c 'import sys, report; report.chain_stage(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]),
+int(sys.argv[5]), sys.argv[6])' "$1" $((SECONDS - t0)) $((now - s0)) "$RATE" "$SLOTS" "$RESULTS_DIR"
+  t0=$SECONDS s0=$now
+}
 reap() {  # forget the runs that ended; a failed one is remembered
   local p alive=(); for p in "${pids[@]}"; do kill -0 "$p" 2>/dev/null && alive+=("$p") || wait "$p" || failed=1; done
   pids=("${alive[@]}")
@@ -146,4 +159,7 @@ if want report; then
   if [ "$DRY_RUN" != 1 ]; then python report.py "$RESULTS_DIR"; fi
   took report
 fi
-if [ "$DRY_RUN" = 1 ]; then echo "dry run: nothing was trained or written"; else echo "done: $RESULTS_DIR"; fi
+if [ "$DRY_RUN" = 1 ]; then echo "dry run: nothing was trained or written"; exit 0; fi
+[ "$RATE" = 0 ] || python -c 'import sys, report; print("== the chain (every row of {}): {}".format(report.CHAIN_TIME,
+", ".join(report.chain_table(sys.argv[1])[-1][1:5])))' "$RESULTS_DIR"
+echo "done: $RESULTS_DIR"

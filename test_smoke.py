@@ -523,7 +523,7 @@ def test_behaviour_selector_phases():
 
 def _ars_args(tmp_path, *extra):
     return ["ars.py", "--task", "jump_in_place", "--robot", "springs", "--restarts", "1", "--n-directions", "2",
-            "--n-top", "1", "--max-env-steps", "1", "--workers", "2", "--eval-episodes", "1", "--select-episodes", "2",
+            "--n-top", "1", "--max-env-steps", "1", "--workers", "2", "--select-episodes", "2",
             "--run-dir", str(tmp_path), *extra]
 
 
@@ -782,8 +782,9 @@ def test_ppo_selection_keeps_the_best_scored_update(tmp_path, monkeypatch):
     real, calls = ppo.select_score, []
 
     def score(*args):
-        calls.append(real(*args))
-        return calls[-1] - 100.0 * (len(calls) - 1)
+        value, steps = real(*args)
+        calls.append(value)
+        return calls[-1] - 100.0 * (len(calls) - 1), steps
     monkeypatch.setattr(ppo, "select_score", score)
     init = _stage1_file(tmp_path / "s1.npz")
     run = tmp_path / "run"
@@ -964,7 +965,7 @@ def test_the_quick_section_writes_every_output_file(tmp_path):
             f"{pre}{n}{post}" for n in (1, 2) for pre, post in (("stage", ".npz"), ("stage", "_config.json"),
                                                                  ("stage", "_progress.csv"), ("eval_stage", ".json")))
         assert (res / "figures" / f"jump_in_place_{robot}.gif").stat().st_size > 0
-        row = rf"^\| jump_in_place_{robot} \| 2 \| 1 \| [0-9.]+ \| [-0-9.]+ \| \d+ \| \d+% \|"  # printed
+        row = rf"^\| jump_in_place_{robot} \| 2 \| 1 \| [0-9.]+ \| [-0-9.]+ \| \d+ \| [0-9.]+ \| \d+% \|"  # printed
         assert re.search(row, out.stdout, re.M)
     # without SMOKE the same section trains on the classroom budgets, and only these two lines
     out = _chain(DRY_RUN="1", RUN="runs/never-made", QUICK="1")
@@ -1126,29 +1127,48 @@ def test_results_targets_are_checked_over_seeds(tmp_path):
         rep = json.load(open(os.path.join(src, name, "eval_stage2.json")))
         data[name] = {seed: {"stage1": None, "stage2": json.loads(json.dumps(rep)), "rand_stage1": None,
                              "rand_stage2": None} for seed in (1, 2, 3)}
-    for seed, rate in zip((1, 2, 3), (0.95, 0.80, 0.65)):
+    for seed, rate in zip((1, 2, 3), (0.95, 0.85, 0.70)):
         data["backflip_springs"][seed]["stage2"]["summary"]["success"]["mean"] = rate
     for seed, drift in zip((1, 2, 3), (0.05, -0.25, 0.1)):
         data["jump_in_place_springs"][seed]["stage2"]["summary"]["distance"]["mean"] = drift
     r = rows()
-    assert r["backflip_springs, stage 2 flips landed: median seed"] == ("80%", True)
-    assert r["backflip_springs, stage 2 flips landed: worst seed"] == ("65%", True)
+    assert r["backflip_springs, stage 2 flips landed: median seed"] == ("85%", True)
+    assert r["backflip_springs, stage 2 flips landed: worst seed"] == ("70%", True)
     assert r["jump_in_place_springs, stage 2 abs(distance): worst seed"] == ("0.250 m", False)
-    assert r["pronk_springs, stage 2 jumps in 6 s: worst seed"][1] is True
+    assert r["pronk_springs, stage 2 jumps 0.10 m high in 6 s: worst seed"][1] is True
     assert r["pronk_springs, stage 2 apex spread, jumps 3+: worst seed"][1] is True
     # a pronk seed that never jumps fails its rows rather than going unchecked
     for e in data["pronk_springs"][2]["stage2"]["episodes"]:
         e["jump_distances"], e["apex_heights"] = [], []
     r = rows()
-    assert r["pronk_springs, stage 2 travel per jump: worst seed"] == ("0.000 m", False)
+    assert r["pronk_springs, stage 2 travel per jump: shortest seed"] == ("0.000 m", False)
+    assert r["pronk_springs, stage 2 mean apex of jumps 3+: worst seed"] == ("0.000 m", False)
     assert r["pronk_springs, stage 2 apex spread, jumps 3+: worst seed"][1] is False
+
+
+def test_the_chain_times_each_stage_against_its_ideal(tmp_path, capsys):
+    import report
+    run, res = tmp_path / "run", tmp_path / "results"
+    for line, stage, steps in (("a", "stage1", "100"), ("b", "stage2", "50")):
+        (run / line / "seed1" / stage).mkdir(parents=True)
+        key = "env_steps" if stage == "stage1" else "sim_steps"
+        (run / line / "seed1" / stage / "progress.csv").write_text(f"{key},x\n7,0\n{steps},0\n")
+    (res / "a" / "seed1").mkdir(parents=True)
+    (res / "a" / "seed1" / "eval_stage1.json").write_text(json.dumps({"episodes": [{"steps": 30}, {"steps": 20}]}))
+    assert report.simulated_steps(str(run), str(res)) == 100 + 50 + 50  # the last rows, and the evaluation
+    report.chain_stage("stage1", 300, 2_000_000, 1000.0, 2, str(res))  # ideal: 2 M / (2 x 1000) = 1000 s
+    report.chain_stage("stage1", 100, 400_000, 2000.0, 2, str(res))  # a continued chain's second row: 100 s
+    assert "ideal 16.7 min (2 x 1000 steps/s), wall / ideal 0.30" in capsys.readouterr().out.splitlines()[0]
+    rows = report.chain_table(str(res))  # summed per stage, then the whole chain; scaled to 2,000 steps/s:
+    assert rows[0][:6] == ["stage1", "6.7 min", "2.40 M", "18.3 min", "0.36", "4.2 min"]
+    assert rows[-1][0] == "the chain" and rows[-1][1:6] == rows[0][1:6]
 
 
 # --- reliability: kills, determinism, dead workers, bad input ------------------------------------------
 def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
     import signal
     import time as _time
-    flags = ["ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1", "--eval-episodes", "0",
+    flags = ["ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1",
              "--max-env-steps", "4000", "--restarts", "3", "--restart-frac", "0.15", "--select-episodes", "2"]
     whole = tmp_path / "whole"
     assert run_script(*flags, "--run-dir", str(whole)).returncode == 0
@@ -1175,11 +1195,11 @@ def test_ars_sigkill_then_resume_matches_uninterrupted(tmp_path):
 
 
 def test_ars_same_seed_same_curve_any_worker_count(tmp_path):
-    flags = ["ars.py", "--n-directions", "3", "--n-top", "2", "--eval-episodes", "1", "--max-env-steps", "2500",
+    flags = ["ars.py", "--n-directions", "3", "--n-top", "2", "--max-env-steps", "2500",
              "--select-episodes", "2"]
     for w in ("1", "2"):
         assert run_script(*flags, "--workers", w, "--run-dir", str(tmp_path / w)).returncode == 0
-    keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return", "max_height"]
+    keys = ["iteration", "env_steps", "mean_return", "max_return", "max_height"]
     rows1, rows2 = _progress(tmp_path / "1"), _progress(tmp_path / "2")
     assert len(rows1) >= 2
     assert [[r[k] for k in keys] for r in rows1] == [[r[k] for k in keys] for r in rows2]
@@ -1411,10 +1431,12 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
     total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
                                          energy=0.0, landed_jumps=[(0.45, 0.6)])
     assert terms["r_j"] == pytest.approx(1.0 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms and terms["r_bonus"] == 0.0
-    # Eq. (12)'s end bonus, lost by a fall; it pays the travel up to d_bonus_max = 12 m
-    for early, d_bar, bonus in ((False, 0.2, 0.5 * (0.8 + 0.2)), (False, 15.0, 0.5 * (0.8 + 12.0)), (True, 0.2, 0.0)):
+    # the end bonus b h_bar, lost by a fall: the travel is paid by r_j, jump by jump, and not by the bonus
+    for early, d_bar, bonus in ((False, 0.2, c["b"] * 0.8), (False, 15.0, c["b"] * 0.8), (True, 0.2, 0.0)):
         terms = rewards.stage2_reward("pronk", 0.4, 0.0, 0.0, 0.2, np.zeros(6), 0.0, True, early, 0.8, d_bar)[1]
         assert terms["r_bonus"] == pytest.approx(bonus) and terms["r_h"] == 0.0  # r_h from 0.45 m: not standing
+    assert rewards.stage2_reward("pronk", 0.6, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2)[1]["r_h"] == (
+        pytest.approx(c["a_h"] * 0.6))
     cb = rewards.STAGE2["backflip"]
     total, terms = rewards.stage2_reward("backflip", 0.6, 0.0, 0.0, 0.0, np.zeros(6), -math.pi, True, False,
                                          1.0, 0.0, back_pitch=math.pi, max_back_pitch=2 * math.pi)
@@ -1629,7 +1651,7 @@ def test_randomization_payload_is_part_of_the_rigid_trunk():
 
 def test_ars_non_finite_update_stops_and_keeps_checkpoint(tmp_path):
     run = tmp_path / "run"
-    out = run_script("ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1", "--eval-episodes", "0",
+    out = run_script("ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "1",
                      "--step-size", "1e308", "--max-env-steps", "20000", "--run-dir", str(run))
     assert out.returncode == 2 and "non-finite" in out.stderr and "Traceback" not in out.stderr
     assert len(out.stderr.strip().splitlines()) == 1
@@ -1641,14 +1663,14 @@ def test_a_shorter_budget_is_the_same_run_stopped_earlier(tmp_path):
     # a budget only stops a run: no step-size schedule and no seed depends on it (with restarts, each
     # restart's share is restart_frac of the budget, so this test runs one search)
     import csv
-    keys = ["iteration", "env_steps", "mean_return", "max_return", "eval_return", "select_return"]
+    keys = ["iteration", "env_steps", "mean_return", "max_return", "select_return"]
     rows = {}
-    for budget in ("1201", "3601"):
+    for budget in ("1251", "3601"):  # an iteration: 4 episodes and 1 scoring episode, 1,250 steps in the first
         out = run_script(*_ars_args(tmp_path / f"ars{budget}", "--max-env-steps", budget, "--workers", "1",
                                     "--select-every", "1", "--select-episodes", "1"))
         assert out.returncode == 0, out.stderr
         rows[budget] = [[r[k] for k in keys] for r in _progress(tmp_path / f"ars{budget}")]
-    assert 2 == len(rows["1201"]) < len(rows["3601"]) and rows["3601"][:2] == rows["1201"]
+    assert 2 == len(rows["1251"]) < len(rows["3601"]) and rows["3601"][:2] == rows["1251"]
     init = _stage1_file(tmp_path / "s1.npz")
     keys = ["update", "env_steps", "mean_return", "imitation_error", "pg_loss", "v_loss", "select_return"]
     for budget in ("512", "1024"):
@@ -1691,11 +1713,10 @@ def test_worker_pool_results_in_job_order_and_the_shortest_enough_prefix():
 # --- seeds apart, exact resume, kills, full disks, policy files that keep their robot -------------------
 def test_training_and_selection_seeds_never_meet_evaluation_seeds():
 
-    evaluation = set(range(1000, 1020)) | set(range(5000, 5050))
+    evaluation = set(range(1000, 1040)) | set(range(5000, 5100))
     sets = {}
     for seed in (1, 2, 3):
         sets["ars_train", seed] = {common.train_seed(seed, "ars_train", it, j) for it in range(300) for j in range(34)}
-        sets["ars_eval", seed] = {common.train_seed(seed, "ars_eval", it, e) for it in range(300) for e in range(2)}
         sets["ars_select", seed] = set(ars.select_seeds(seed, 32))
         sets["ppo_rollout", seed] = {common.train_seed(seed, "ppo_rollout", phase, u, j)
                                      for phase, n in ((0, 16), (1, 600)) for u in range(n) for j in range(20)}
@@ -1990,7 +2011,7 @@ def test_a_chain_killed_at_any_point_continues_to_the_same_files(tmp_path):
 
 def test_ars_restarts_continue_the_best_scored_search(tmp_path):
     run = tmp_path / "run"
-    out = run_script("ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "2", "--eval-episodes", "0",
+    out = run_script("ars.py", "--n-directions", "2", "--n-top", "1", "--workers", "2",
                      "--max-env-steps", "9000", "--restarts", "3", "--restart-frac", "0.2", "--select-every", "2",
                      "--select-episodes", "1", "--run-dir", str(run))
     assert out.returncode == 0, out.stderr
@@ -2075,7 +2096,7 @@ DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flig
                     "imitation_steps": 0, "freeze_norm": True, "gamma_imitation": 0.9, "imitation_target": 0.1,
                     "w_a": 0.1, "w_b": 2.0}
 # a run from before a setting came: its value then
-ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False}}
+ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False, "critic_warmup": 0}}
 
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
