@@ -37,17 +37,15 @@ from go1_env import ACT_DIM, OBS_DIM, Go1Env, Stage1Controller
 
 
 # --- the recipe: one entry per task, the same for both robots and every seed --------------------
-# Not in the paper: a quick search (16 directions, top 8: more sample-efficient here than the
-# authors' 40 / 30), the best-scored iterate kept (select_every, select_episodes), and `restarts`
-# short searches of restart_frac of the budget each, the best-scored one continued to the budget
-# max_env_steps [env steps]: one search's outcome depends much on its seed (jump forward with
-# springs: 0.19 m to 0.86 m over seeds), and its score after 0.3 M steps already ranks the seeds.
+# Not in the paper: a quick search (16 directions, top 8, where the authors used 40 / 30), the best-scored iterate
+# kept (select_every, select_episodes), and `restarts` short searches of restart_frac of the budget each, the
+# best-scored one continued to the budget max_env_steps [env steps, the scoring's included]: one search depends much
+# on its seed, and its early score already ranks the seeds (NOTES: "Recipes", the stage-1 restarts).
 SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_every=10, select_episodes=16,
               restarts=6, restart_frac=0.1, low_pass=True, selector=True, hidden=0)  # low_pass, selector: Sec. II-C's
 # filter and behaviour selector; hidden 0: Eq. (1)'s linear policy (n > 0: a tanh layer of n units, Sec. IV-B)
 RECIPES = {
-    # one budget for both jumps: jump forward on 1.8 M steps gave springs seed 1 0.698 m, on 3 M 0.758 m (an older
-    # stage 2 took them to 0.947 and 1.117 m); jump in place on 3 M, seeds 1-3: springs 0.81-0.90 m, rigid 0.81-0.84 m
+    # one budget for both jumps: jump forward gained on 3 M steps over 1.8 M (NOTES: "Recipes")
     "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),
     "jump_forward": SEARCH | dict(max_env_steps=3_000_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),
@@ -237,8 +235,8 @@ def train(cfg):
                    "max_return": float(returns.max()),
                    **{k: float(np.mean([m[k] for m in metrics])) for k in ("max_height", "distance", "success")}}
             # not in the paper: keep the best of the scored iterates, not the last one. ARS scores each
-            # direction on a single noisy episode, and the last iterate can sit on the edge of a failure
-            # (a knee touching the ground in 40 % of noise seeds, measured).
+            # direction on a single noisy episode, and the last iterate can sit on the edge of a failure, a knee
+            # touching the ground in some noise seeds (NOTES: "Stage 1 (ARS)").
             last = env_steps >= cfg.max_env_steps or search.steps >= restart_budget > search.steps - steps
             if search.iteration % cfg.select_every == 0 or last:
                 params = policy_params(search.theta, search.norm.mean, search.norm.std, cfg.hidden)

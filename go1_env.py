@@ -465,8 +465,8 @@ class Go1Env:
 BUTTER_B = np.array([0.0078202, 0.0156404, 0.0078202])  # 2nd-order Butterworth, 3 Hz at 100 Hz
 BUTTER_A = np.array([1.0, -1.7347258, 0.7660066])
 BACKFLIP_TUCK = np.array([0.0, 1.0, -1.0, 0.0, 1.0, -1.0])  # thighs up, calves folded
-# [rad] backward rotation that ends the tuck. Not the authors' 5 pi / 8 (1.96 rad), because with it ARS found a flip
-# that over-rotated onto a knee in 10 of 20 episodes; untucked at 1.2 rad, the turn slows sooner and lands (NOTES.md)
+# [rad] backward rotation that ends the tuck. Not the authors' 5 pi / 8 (1.96 rad), because with it ARS found flips
+# that over-rotated onto a knee; untucked at 1.2 rad, the turn slows sooner and lands (NOTES: "Back-flip")
 BACKFLIP_TUCK_UNTIL = 1.2
 
 

@@ -45,26 +45,25 @@ torch.set_num_threads(1)
 
 # --- the recipe: one entry per task, the same for both robots and every seed --------------------
 # Not in the paper: behaviour cloning as the warm start, a small exploration std, the best-scored network kept, the
-# early stop, and the normaliser frozen after the cloning (moved by 50 k steps of the clone's own rollouts, it took
-# the back-flip clone from 60 % to 10 % flips). h_until_landing: r_h pays nothing after the first landing (else
-# the rigid jump in place learned a second jump that crashed 80 % of the time).
+# early stop, and the normaliser frozen after the cloning (moved by the clone's own rollouts, it lost the back-flip
+# clone its flips). h_until_landing: r_h pays nothing after the first landing (else the rigid jump in place learned a
+# second jump that crashed). critic_warmup: updates in which V alone learns (NOTES: "Stage 2 (PPO)").
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
             critic_privileged=False, h_until_landing=True, bc_decay=False, critic_warmup=0)
-# Stage 1's jump forward, pronk and flip fail under the cloning's action noise (0.05: jump forward springs seed 2
-# from 100 % to 69 % landed, pronk seed 1 from 90 % to 54 %; the flip at 0.01: 61 %), and their clones learned the
-# failures: cloned without noise, the best-scored round kept.
+# Stage 1's jump forward, pronk and flip fail under the cloning's action noise, and their clones learned the failures:
+# cloned without noise, the best-scored round kept (NOTES: "Stage 2 (PPO)").
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
     # r_d pays the first flight's length at its touchdown, and the travel tells V whether that is still to come; after
-    # the noise-free clone the score climbs slowly (patience 15 stopped springs seed 1 at 0.92 m, 30 ran on to 1.11 m)
+    # the noise-free clone the score climbs slowly, so it waits 30 scorings (NOTES: "Recipes")
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
     # as jump forward (the critic sees the travel), r_h pays every jump; std 0.14 (at 0.08 seed 2 kept a slow pronk)
     "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30, log_std_init=-2.0),
-    # cloned in 15 longer rounds of 40 epochs, each fit's lr falling from 1e-3 to 0 (springs seeds 1-3 landed 50 / 35 /
-    # 45 % of their flips at 20 epochs and 1e-3, 90 / 85 / 40 % with the fall, 90 / 70 / 95 % with 40 epochs as well);
-    # fine-tuned at std 0.01, lr 2e-5 (higher: no flips), 16 k-step rollouts, 32 scoring episodes (16 kept a 75 % one)
+    # cloned in 15 longer rounds of 40 epochs, each fit's lr falling from 1e-3 to 0, to learn the tuck's few steps;
+    # fine-tuned at std 0.01 and lr 2e-5 (higher: no flips), on 16 k-step rollouts and 32 scoring episodes
+    # (NOTES: "Back-flip")
     "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=40, bc_decay=True, patience=10,
                                          lr=2e-5, log_std_init=-4.6, rollout_steps=16384, finetune_steps=600_000,
                                          select_every=1, select_episodes=32, critic_privileged=True,

@@ -28,17 +28,17 @@ STAGE1 = {
                   a_theta=0.3, b_theta=0.0225, w_t=0.5, w_s=0.5, k=0.5, w_avg=1.0, w_max=0.5, w_c=0.1, b=0.2),
     # back-flip, the authors': h = clip(max z - 0.3, 0, 0.4) / 0.4, theta_n = max backward pitch / (2 pi),
     # R = 0.4 theta_n + 0.4 h + h theta_n + b. Changed here from their b = 0.2 without early termination, because it
-    # scored a flip onto a knee 1.8 against a landed one's 2.0 (85 % landed): the paper's "bonus if the episode ends
-    # successfully", b = 1.0 only when the flip lands (go1_env's success), 95 % (measured, see NOTES.md)
+    # scored a flip onto a knee nearly as high as a landed one: the paper's "bonus if the episode ends successfully",
+    # b = 1.0 only when the flip lands (go1_env's success; NOTES: "Back-flip")
     "backflip": dict(z_ref=0.3, h_max=0.4, w_h=0.4, w_theta=0.4, w_h_theta=1.0, b=1.0, b_landed_only=True),
 }
 
 # --- Table IV: stage-2 (PPO) constants -----------------------------------------------------------
-# Changed here from Table IV where a comment gives its value (measured, see NOTES.md): its r_h from h_min 0.29 pays the
-# standing robot (0.33 m) at every step, 3.22 an episode against 2.57 for a 0.87 m jump; h_min 0.45 clears any stance.
-# Both single jumps pay r_d once, at the first touchdown. Jump in place's, paid every step, was 0.02-0.04 per episode
-# and let the landing point wander: a_d exp(-b_d d) h_n, d = |x - x0| then, h_n the jump's height over h_min. Jump
-# forward's x - x0 paid each step taught hopping; held from the landing, it paid low early landings: k_d flight d.
+# Changed here from Table IV where a comment gives its value (NOTES: "Rewards: where they depart from Tables III/IV"):
+# its r_h from h_min 0.29 m pays the standing robot (0.33 m) at every step, more than a jump earns; h_min 0.45 clears
+# any stance. Both single jumps pay r_d once, at the first touchdown: paid every step, jump in place's was too small
+# to hold the landing point, and jump forward's taught hopping. Jump in place: a_d exp(-b_d d) h_n, d = |x - x0| then,
+# h_n the jump's height over h_min; jump forward: k_d times the first flight's length.
 STAGE2 = {
     "jump_in_place": dict(a_h=0.05, h_min=0.45, h_max=1.3,  # r_h on trunk height z [m] (Table IV: a_h 0.01, h_min 0.29)
                           a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
