@@ -161,7 +161,7 @@ def early_stop(scores, patience):
 
 # --- rollouts: one whole episode per job -----------------------------------------------------------
 EPISODE_METRICS = ("max_height", "distance", "landing_force", "success")
-REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_bonus")  # each episode's sums, logged per update
+REWARD_TERMS = ("r_h", "r_c", "r_d", "r_s", "r_theta", "r_p", "r_j", "r_bonus")  # each episode's sums, per update
 PROGRESS_FIELDS = ["update", "env_steps", "sim_steps", "wall_time", "mean_return", *REWARD_TERMS,
                    "imitation_error", *EPISODE_METRICS, "episodes", "policy_std", "pg_loss", "v_loss", "select_return"]
 

@@ -184,6 +184,39 @@ def chain_table(results_dir):
     return out
 
 
+def summary_rows(data):
+    """One row per motion and robot, stage 2 where it was trained (the rigid back-flip: stage 1), medians over seeds:
+    its figure after each stage, the paper's, the springs' gain over rigid, the landing force and success."""
+    rows, med = [], (lambda v: float(np.median(v)) if v else None)
+    figure = {"jump_in_place": "max_height", "jump_forward": "distance", "pronk": "jumps", "backflip": "success"}
+    for name in ORDER:
+        if name not in data or name.endswith("_rand"):
+            continue
+        task, robot = name.rsplit("_", 1)
+        key, last = figure[task], "stage2" if any(e["stage2"] for e in data[name].values()) else "stage1"
+        value = {st: med(list(per_seed(data, name, key, st).values())) for st in STAGES}
+        shown = {"max_height": "{:.3f} m", "distance": "{:.3f} m", "jumps": "{:.1f} jumps", "success": "{:.0%}"}[key]
+        cells = [shown.format(value[st]) if value[st] is not None else "-" for st in STAGES]
+        if task == "pronk" and (apex := med(list(per_seed(data, name, "apex", last).values()))) is not None:
+            cells[STAGES.index(last)] += f", apex {apex:.2f} m"
+        paper = PAPER.get((task, robot))
+        other = f"{task}_{'rigid' if robot == 'springs' else 'springs'}"
+        gain = "-"
+        if task in ("jump_in_place", "jump_forward") and robot == "springs" and other in data:
+            mine, theirs = value["stage2"], med(list(per_seed(data, other, key).values()))
+            gain = f"{mine / theirs - 1:+.1%}" if mine and theirs else "-"
+        force = med(list(per_seed(data, name, "landing_force", last).values()))
+        rows.append([task.replace("_", " "), robot, *cells,
+                     shown.format(paper[0 if key == "max_height" else 1]) if paper else "-", gain,
+                     f"{force:.0f} N" + (f" ({paper[2]} N)" if paper else "") if force is not None else "-",
+                     rate(med(list(per_seed(data, name, "success", last).values())))])
+    return rows
+
+
+def rate(v):
+    return "-" if v is None else f"{v:.0%}"
+
+
 def results_md(data, results_dir=""):
     """RESULTS.md's tables (the chain's time from results_dir's CHAIN_TIME)."""
     def table(caption, header, rows):  # header: the column names joined by " | "; rows: lists of cells
@@ -227,6 +260,10 @@ def results_md(data, results_dir=""):
                                             for k in ("success", "max_height", "distance"))])
     nominal = evaluated([e[k] for seeds in data.values() for e in seeds.values() for k in STAGES])
     lines = ["# Results", *table(
+        "Summary: medians over training seeds of stage 2 (the rigid back-flip: stage 1 only); jump in place by its "
+        "height, jump forward by its distance, the pronk by its jumps 0.10 m high in 6 s, the back-flip by its "
+        "landed flips. Landing force: the paper's in brackets.", "motion | robot | stage 1 | stage 2 | paper | "
+        "springs over rigid | landing force | success", summary_rows(data)), *table(
         f"Measured by `evaluate.py` on the policy files in this folder, with observation noise: {nominal}, seeds "
         "that training never uses. Over training seeds: the median and [min, max] of the seeds' episode means. "
         "Paper: Table I, ARS+DRL. Landing force: the peak per foot in contact after a touchdown; hops: the counted "

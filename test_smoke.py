@@ -1431,8 +1431,15 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
     total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
                                          energy=0.0, landed_jumps=[(0.45, 0.6)])
     assert terms["r_j"] == pytest.approx(1.0 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms and terms["r_bonus"] == 0.0
-    # the end bonus b h_bar, lost by a fall: the travel is paid by r_j, jump by jump, and not by the bonus
-    for early, d_bar, bonus in ((False, 0.2, c["b"] * 0.8), (False, 15.0, c["b"] * 0.8), (True, 0.2, 0.0)):
+    # r_j pays only jumps that rise min_rise: a lower one landing now pays nothing, and drops out of p_avg
+    low, high = (c["min_rise"] - 0.01, 0.6), (c["min_rise"] + 0.01, 0.6)
+    assert rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
+                                 landed_jumps=[high, low])[1]["r_j"] == 0.0
+    p_high = rewards.p_single_jump(*high, rewards.STAGE1["pronk"])
+    assert rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
+                                 landed_jumps=[low, high])[1]["r_j"] == pytest.approx(rewards.r_j([p_high], c))
+    # the end bonus b, lost by a fall: the travel is paid by r_j, jump by jump, and not by the bonus
+    for early, d_bar, bonus in ((False, 0.2, c["b"]), (False, 15.0, c["b"]), (True, 0.2, 0.0)):
         terms = rewards.stage2_reward("pronk", 0.4, 0.0, 0.0, 0.2, np.zeros(6), 0.0, True, early, 0.8, d_bar)[1]
         assert terms["r_bonus"] == pytest.approx(bonus) and terms["r_h"] == 0.0  # r_h from 0.45 m: not standing
     assert rewards.stage2_reward("pronk", 0.6, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2)[1]["r_h"] == (
