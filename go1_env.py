@@ -114,8 +114,8 @@ BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a succe
 # more than 50 ms while the trunk falls, and would count (and set "distance")
 MIN_FLIGHT_RISE = 0.02  # [m]
 LANDING_WINDOW = 0.1  # [s] after a touchdown that ends a flight of MIN_FLIGHT_TIME: where landing_force is read
-# [m] a pronk jump's apex over the standing height z0 in the metrics and stage 2's r_j: lower flights are a gait, not
-# a pronk. Stage 1's reward sees every flight, because its search starts from small hops.
+# [m] a pronk jump's apex over the standing height z0 in the metrics: lower flights are a gait, not a pronk. The
+# rewards see every flight of MIN_FLIGHT_RISE.
 PRONK_MIN_RISE = 0.10
 
 # --- domain randomisation (Table II; friction is not in it): (nominal, low, high) per quantity --
@@ -423,9 +423,9 @@ class Go1Env:
         tau6 = symmetric(self._tau)
         delta = [0.0] * 6 if self._prev_tau6 is None else [a - b for a, b in zip(tau6, self._prev_tau6)]
         self._prev_tau6 = tau6
-        jumps = self.counted_jumps()
-        landed = [(h - self.z0, d) for h, d in jumps] if len(jumps) > self._jumps_rewarded else None  # one landed now
-        self._jumps_rewarded = len(jumps)
+        landed = ([(h - self.z0, d) for h, d in zip(self.apex_heights, self.jump_distances)]
+                  if len(self.apex_heights) > self._jumps_rewarded else None)  # a jump landed during this step
+        self._jumps_rewarded = len(self.apex_heights)
         forward, d_bar, drift = self.x - self.x0, self.m_max_forward, abs(self.x - self.x0)
         if self.reward_c.get("d_at_touchdown"):  # r_d paid once, at the first touchdown: the drift, the flight's length
             first, d_bar = landed is not None and len(landed) == 1, (self.jump_distances or [0.0])[0]

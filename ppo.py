@@ -47,10 +47,10 @@ torch.set_num_threads(1)
 # Not in the paper: behaviour cloning as the warm start, a small exploration std, the best-scored network kept, the
 # early stop, and the normaliser frozen after the cloning (moved by the clone's own rollouts, it lost the back-flip
 # clone its flips). h_until_landing: r_h pays nothing after the first landing (else the rigid jump in place learned a
-# second jump that crashed). critic_warmup: updates in which V alone learns (NOTES: "Stage 2 (PPO)").
+# second jump that crashed; NOTES: "Stage 2 (PPO)").
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
-            critic_privileged=False, h_until_landing=True, bc_decay=False, critic_warmup=0)
+            critic_privileged=False, h_until_landing=True, bc_decay=False)
 # Stage 1's jump forward, pronk and flip fail under the cloning's action noise, and their clones learned the failures:
 # cloned without noise, the best-scored round kept (NOTES: "Stage 2 (PPO)").
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
@@ -299,8 +299,7 @@ def learn(cfg, model, opt, parts, update):
         pg = ppo_loss(pi.log_prob(act_b[idx]).sum(-1), logp_b[idx], adv_b[idx], cfg.clip)
         v = ((model.critic(crit_b[idx]).squeeze(-1) - ret_b[idx]) ** 2).mean()
         opt.zero_grad()
-        # L of the box above; in the first critic_warmup updates V alone learns, and the actor stays the clone
-        (cfg.vf_coef * v + (pg if update > cfg.critic_warmup else 0.0)).backward()
+        (pg + cfg.vf_coef * v).backward()  # L of the box above
         nn.utils.clip_grad_norm_(model.parameters(), cfg.max_grad_norm)
         opt.step()
         losses.append((pg.item(), v.item()))
@@ -325,7 +324,7 @@ def save_policy(path, model, norm, task, robot, config):
 def train(cfg):
     common.check_settings(
         cfg, ("rollout_steps", "minibatch", "epochs", "bc_rounds", "select_episodes", "lr", "clip", "finetune_steps"),
-        ("bc_steps", "bc_epochs", "bc_noise", "select_every", "patience", "workers", "critic_warmup"), rules=(
+        ("bc_steps", "bc_epochs", "bc_noise", "select_every", "patience", "workers"), rules=(
             (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
             (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and select_every "
              "(the fine-tuned networks must be scored too)"),
@@ -400,8 +399,7 @@ def train(cfg):
                    "mean_return": means.pop("return"), "episodes": len(parts), "pg_loss": pg_loss, "v_loss": v_loss,
                    "imitation_error": float(np.concatenate([p["imit_err"] for p in parts]).mean()),
                    "policy_std": float(model.log_std.detach().exp().mean()), **means}
-            if cfg.select_every and st["update"] > cfg.critic_warmup and (
-                    st["update"] % cfg.select_every == 0 or st["env_steps"] >= cfg.finetune_steps):
+            if cfg.select_every and (st["update"] % cfg.select_every == 0 or st["env_steps"] >= cfg.finetune_steps):
                 row["select_return"], steps = select_score(pool, model, norm, cfg)
                 st["scores"].append(row["select_return"])
                 st["sim_steps"] += steps

@@ -53,13 +53,13 @@ STAGE2 = {
                          b=0.025,  # end bonus b (h_bar + d_bar) without early termination
                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
-    # the pronk: r_h from h_min 0.45 m pays the flight above any stance (NOTES: "The pronk's stage 2")
-    "pronk": dict(a_h=0.01, h_min=0.45, h_max=1.0,  # r_h on trunk height z [m] (chosen here)
-                  b=2.0,  # end bonus b without early termination: about two good jumps (chosen here)
+    # the pronk: jump forward's r_h from h_min 0.45 m (0.29 m paid standing still) and end bonus, d_bar the travel;
+    # this reward pays a fast, low shuffle, not a pronk (NOTES: "Before the final retraining")
+    "pronk": dict(a_h=6.5e-3, h_min=0.45, h_max=1.0, b=0.5,  # h_max, b chosen here
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                   a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
                   w_j=1.0, l_j=0.5, good=0.5,  # r_j per landed jump with p_sj >= good (chosen here; STAGE1's p_sj)
-                  min_rise=0.15),  # [m] r_j pays a jump whose apex rises this far over the standing height
+                  d_bonus_max=12.0),  # the bonus pays d_bar up to 12 m (chosen here)
     "backflip": dict(a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
                      a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
                      w_bonus=1.0),  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
@@ -193,13 +193,13 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
         terms["r_bonus"] = c["w_bonus"] * h_bar * normalise(max_back_pitch, 2 * math.pi) if done and not early else 0.0
     elif task == "jump_in_place":  # Eq. (12): the end penalty -m h_bar on early termination
         terms |= {"r_d": r_d_jip(drift, h_bar, c), "r_bonus": -c["m"] * h_bar if done and early else 0.0}
-    elif task == "pronk":  # Eq. (15): r_p and r_j in place of r_d; the bonus b for staying up: r_j pays the travel
-        paid = [(hh, dd) for hh, dd in landed_jumps or () if hh >= c["min_rise"]]  # the jumps r_j pays for
-        now = bool(landed_jumps) and landed_jumps[-1][0] >= c["min_rise"]  # one of them landed on this step
-        p_j = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in paid] if now else []
-        terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_j, c), "r_bonus": c["b"] if done and not early else 0.0}
     else:  # Eq. (12): the end bonus b (h_bar + d_bar) without early termination
-        terms |= {"r_d": r_d_jf(forward, c), "r_bonus": c["b"] * (h_bar + d_bar) if done and not early else 0.0}
+        if task == "pronk":  # Eq. (15): r_p and r_j in r_d's place (r_j pays each jump's length)
+            p_j = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
+            terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_j, c)}
+        else:
+            terms["r_d"] = r_d_jf(forward, c)
+        terms["r_bonus"] = c["b"] * (h_bar + min(d_bar, c.get("d_bonus_max", d_bar))) if done and not early else 0.0
     return sum(terms.values()), terms
 
 

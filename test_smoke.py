@@ -1431,19 +1431,10 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
     total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
                                          energy=0.0, landed_jumps=[(0.45, 0.6)])
     assert terms["r_j"] == pytest.approx(1.0 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms and terms["r_bonus"] == 0.0
-    # r_j pays only jumps that rise min_rise: a lower one landing now pays nothing, and drops out of p_avg
-    low, high = (c["min_rise"] - 0.01, 0.6), (c["min_rise"] + 0.01, 0.6)
-    assert rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
-                                 landed_jumps=[high, low])[1]["r_j"] == 0.0
-    p_high = rewards.p_single_jump(*high, rewards.STAGE1["pronk"])
-    assert rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
-                                 landed_jumps=[low, high])[1]["r_j"] == pytest.approx(rewards.r_j([p_high], c))
-    # the end bonus b, lost by a fall: the travel is paid by r_j, jump by jump, and not by the bonus
-    for early, d_bar, bonus in ((False, 0.2, c["b"]), (False, 15.0, c["b"]), (True, 0.2, 0.0)):
+    # Eq. (12)'s end bonus, lost by a fall; it pays the travel up to d_bonus_max = 12 m
+    for early, d_bar, bonus in ((False, 0.2, 0.5 * (0.8 + 0.2)), (False, 15.0, 0.5 * (0.8 + 12.0)), (True, 0.2, 0.0)):
         terms = rewards.stage2_reward("pronk", 0.4, 0.0, 0.0, 0.2, np.zeros(6), 0.0, True, early, 0.8, d_bar)[1]
         assert terms["r_bonus"] == pytest.approx(bonus) and terms["r_h"] == 0.0  # r_h from 0.45 m: not standing
-    assert rewards.stage2_reward("pronk", 0.6, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2)[1]["r_h"] == (
-        pytest.approx(c["a_h"] * 0.6))
     cb = rewards.STAGE2["backflip"]
     total, terms = rewards.stage2_reward("backflip", 0.6, 0.0, 0.0, 0.0, np.zeros(6), -math.pi, True, False,
                                          1.0, 0.0, back_pitch=math.pi, max_back_pitch=2 * math.pi)
@@ -2103,7 +2094,7 @@ DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flig
                     "imitation_steps": 0, "freeze_norm": True, "gamma_imitation": 0.9, "imitation_target": 0.1,
                     "w_a": 0.1, "w_b": 2.0}
 # a run from before a setting came: its value then
-ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False, "critic_warmup": 0}}
+ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False}}
 
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
