@@ -20,6 +20,7 @@ SUMMARY_METRICS = ("max_height", "distance", "landing_force", "rotation", "jumps
 COMPARED = (("max_height", " [m]", 3), ("distance", " [m]", 3), ("landing_force", " [N]", 0), ("jumps", "", 1),
             ("success", "", 2))
 GIF_FPS, GIF_SIZE = 25, (320, 240)
+TRAJECTORIES = 5  # the first episodes of a report keep their trajectory (the figures draw the first): files stay small
 
 
 def spread(values, shown):
@@ -41,14 +42,15 @@ def policy_env(path, springs=None, **kw):
 
 def evaluate(path, episodes=20, seed=1000, randomize=False, springs=None):
     """Episodes with observation noise as in training, on seeds seed, seed+1, ... (never training's) -> the JSON
-    report: {"task", ..., "episodes": [metrics + "trajectory": rows (t, x, z, pitch) at 100 Hz], "summary"}."""
+    report: {"task", ..., "episodes": [metrics (+ "trajectory": rows (t, x, z, pitch) at 100 Hz, in the first
+    TRAJECTORIES)], "summary"}."""
     meta, env, controller = policy_env(path, springs, randomize=randomize)
     eps = []
     for i in range(episodes):
-        total, info, traj = go1_env.run_episode(env, controller, seed=seed + i, record=True)
+        total, info, traj = go1_env.run_episode(env, controller, seed=seed + i, record=i < TRAJECTORIES)
         drawn = {"randomization": info["randomization"]} if info.get("randomization") else {}  # the random robot
-        eps.append(info["metrics"] | {"return": total, "reason": info["reason"],
-                                      "trajectory": [[round(v, 5) for v in row] for row in traj]} | drawn)
+        kept = {"trajectory": [[round(v, 5) for v in row] for row in traj]} if i < TRAJECTORIES else {}
+        eps.append(info["metrics"] | {"return": total, "reason": info["reason"]} | kept | drawn)
     env.close()
     values = {k: [float(e[k]) for e in eps] for k in SUMMARY_METRICS}
     summary = {k: {"mean": float(np.mean(v)), "std": float(np.std(v))} for k, v in values.items()}

@@ -27,8 +27,9 @@ for m in $MOTIONS; do
   [[ "$m" = all || " $(echo $LINES1) " == *" ${m%_rand} "* ]] ||
     die "unknown motion '$m' in MOTIONS; choose from: $(echo $LINES1)"
 done
-EVAL="--episodes 20 --seed 1000" RAND="--randomize --episodes 100 --seed 5000"  # seeds training never uses
-if [ "$SMOKE" = 1 ]; then EVAL="--episodes 1 --seed 1000" RAND="--randomize --episodes 1 --seed 5000"; fi
+# seeds training never uses; the back-flip, a success rate, on 40 episodes
+EVAL="--episodes 20 --seed 1000" FLIP="--episodes 40 --seed 1000" RAND="--randomize --episodes 100 --seed 5000"
+if [ "$SMOKE" = 1 ]; then EVAL="--episodes 1 --seed 1000" FLIP=$EVAL RAND="--randomize --episodes 1 --seed 5000"; fi
 [ "$QUICK" != 1 ] || RAND=""  # the classroom run: the nominal robot only
 if [ "$DRY_RUN" != 1 ]; then mkdir -p "$RUN/eval" "$RESULTS_DIR"; fi
 for s in $STAGES; do
@@ -131,7 +132,7 @@ if want rand; then  # domain randomisation (Sec. IV-F, Table II): the task's rec
     wait_runs; done
   took rand
 fi
-# --- evaluation: 20 noisy episodes on unseen seeds; the springs jumps also on 50 random robots -------
+# --- evaluation: 20 noisy episodes on unseen seeds (the back-flip 40); the springs jumps also on 100 random robots
 evaluate() {  # evaluate POLICY JSON [flags]: skipped where the JSON is newer than the policy
   if [ -f "$1" ] && [ ! "$2" -nt "$1" ]; then
     launch "$RUN/eval/$(echo "${2#"$RESULTS_DIR"/}" | tr / _).log" python evaluate.py "$1" --json "$2" "${@:3}"
@@ -140,7 +141,8 @@ evaluate() {  # evaluate POLICY JSON [flags]: skipped where the JSON is newer th
 if want eval; then
   for name in $(ls "$RESULTS_DIR" 2>/dev/null); do for seed in $SEEDS; do for stage in stage1.npz stage2.npz; do
     d="$RESULTS_DIR/$name/seed$seed" && motion "$name" || continue
-    evaluate "$d/$stage" "$d/eval_${stage%.*}.json" $EVAL
+    if [[ "$name" = backflip_* ]]; then flags=$FLIP; else flags=$EVAL; fi
+    evaluate "$d/$stage" "$d/eval_${stage%.*}.json" $flags
     [[ -z "$RAND" || "$name" != jump_*_springs* ]] || evaluate "$d/$stage" "$d/eval_${stage%.*}_rand.json" $RAND
   done; done; done
   wait_runs
