@@ -163,7 +163,8 @@ def chain_stage(stage, wall_s, steps, rate, slots, results_dir):
     """One stage of the chain: a row of CHAIN_TIME, and its line: wall time, steps simulated, ideal time."""
     ideal = steps / (slots * rate)
     with open(os.path.join(results_dir, CHAIN_TIME), "a") as f:
-        f.write(("stage,wall_s,steps,rate,slots\n" if not f.tell() else "") + f"{stage},{wall_s},{steps},{rate},{slots}\n")
+        header = "" if f.tell() else "stage,wall_s,steps,rate,slots\n"
+        f.write(header + f"{stage},{wall_s},{steps},{rate},{slots}\n")
     ratio = f", wall / ideal {wall_s / ideal:.2f}" if ideal else ""
     print(f"== {stage}: {wall_s / 60:.1f} min, {steps / 1e6:.2f} M environment steps, ideal {ideal / 60:.1f} min "
           f"({slots} x {rate:.0f} steps/s){ratio}", flush=True)
@@ -197,7 +198,7 @@ def summary_rows(data):
         value = {st: med(list(per_seed(data, name, key, st).values())) for st in STAGES}
         shown = {"max_height": "{:.3f} m", "distance": "{:.3f} m", "jumps": "{:.1f} jumps", "success": "{:.0%}"}[key]
         cells = [shown.format(value[st]) if value[st] is not None else "-" for st in STAGES]
-        if task == "pronk" and (apex := med(list(per_seed(data, name, "apex", last).values()))) is not None:
+        if task == "pronk" and value[last] and (apex := med(list(per_seed(data, name, "apex", last).values()))):
             cells[STAGES.index(last)] += f", apex {apex:.2f} m"
         paper = PAPER.get((task, robot))
         other = f"{task}_{'rigid' if robot == 'springs' else 'springs'}"
@@ -223,11 +224,14 @@ def results_md(data, results_dir=""):
         return ["", caption, "", f"| {header} |", "|---" * (header.count("|") + 1) + "|",
                 *(f"| {' | '.join(map(str, row))} |" for row in rows)]
 
-    def evaluated(reports):  # 'N episodes on seeds S-(S+N-1)' where the evaluation files agree on it
-        if len(runs := {(len(r["episodes"]), r["seed"]) for r in reports if r}) != 1:
-            return "episodes (how many, and from which seed, each evaluation file records)"
-        n, first = runs.pop()
-        return f"{n} episodes on seeds {first}-{first + n - 1}"
+    def evaluated(reports):  # 'N episodes on seeds S-(S+N-1)', each way the evaluation files were run
+        runs = {}
+        for r in filter(None, reports):
+            runs.setdefault((len(r["episodes"]), r["seed"]), set()).add(r["task"])
+        ways = sorted(runs.items(), key=lambda kv: -len(kv[1]))  # the most common first, the others by their tasks
+        return ", ".join(f"{n} episodes on seeds {first}-{first + n - 1}" + (f" ({', '.join(sorted(tasks))})" if i
+                                                                             else "")
+                         for i, ((n, first), tasks) in enumerate(ways))
     motions, each, budget, gains, rand, rand_reps = [], [], [], [], [], []  # the tables' rows
     for name, seeds in data.items():
         for stage in STAGES:
@@ -245,7 +249,8 @@ def results_md(data, results_dir=""):
                 cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith("pronk") else "-"
                          for k in ("travel", "apex_spread")]
                 each.append([name, seed, stage[-1], *cols, f"{s['success']['mean']:.0%}"])
-            budget.append([name, seed, *(f"{int(float(run[-1].get('sim_steps') or run[-1]['env_steps'])) / 1e6:.2f} M steps, "
+            steps = (lambda run: int(float(run[-1].get("sim_steps") or run[-1]["env_steps"])))  # every simulated step
+            budget.append([name, seed, *(f"{steps(run) / 1e6:.2f} M steps, "
                                          f"{float(run[-1]['wall_time']) / 60:.1f} min" if run else "-"
                                          for run in (entry["progress_stage1"], entry["progress_stage2"]))])
     for task, key in JUMPS:
@@ -351,7 +356,7 @@ def main(argv=None):
     for name, fig in figs.items():  # each written whole or not at all
         common.write_file(os.path.join(fig_dir, name), lambda f: fig.savefig(f, dpi=90, bbox_inches="tight"), kept="")
     names = [*figs] + sorted(glob.glob("*.gif", root_dir=fig_dir)) + sorted(glob.glob("*_strip.png", root_dir=fig_dir))
-    md = results_md(data, args.results_dir) + "\n## Figures\n\n" + "\n".join(f"![{n}](figures/{n})" for n in names) + "\n"
+    md = results_md(data, args.results_dir) + "\n## Figures\n\n" + "".join(f"![{n}](figures/{n})\n" for n in names)
     common.write_file(os.path.join(args.results_dir, "RESULTS.md"), lambda f: f.write(md.encode()), kept="")
     print(next(block for block in md.split("\n\n") if block.startswith("| motion | stage |")))  # the side-by-side table
     print(f"wrote {args.results_dir}/RESULTS.md and {len(names)} figures")
