@@ -48,7 +48,7 @@ fi
 steps() { python -c 'import sys, report; print(report.simulated_steps(*sys.argv[1:]))' "$RUN" "$RESULTS_DIR"; }
 t0=$SECONDS s0=0; [ "$RATE" = 0 ] || s0=$(steps)
 took() {  # took STAGE: its wall time, steps simulated and ideal time, printed and added to the results' CHAIN_TIME
-  if [ "$RATE" = 0 ]; then echo "== $1 took $((SECONDS - t0)) s"; t0=$SECONDS; return; fi
+  if [ "$RATE" = 0 ]; then echo "== $1 took $((SECONDS - t0)) s (the chain so far: $SECONDS s)"; t0=$SECONDS; return; fi
   local now; now=$(steps)
   python -c 'import sys, report; report.chain_stage(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]),
 int(sys.argv[5]), sys.argv[6])' "$1" $((SECONDS - t0)) $((now - s0)) "$RATE" "$SLOTS" "$RESULTS_DIR"
