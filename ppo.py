@@ -248,11 +248,10 @@ def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
         seeds = (common.train_seed(cfg.seed, "ppo_rollout", 0, k, j) for j in itertools.count())
         parts = collect(pool, model, norm, "student" if k else "teacher", seeds,
                         math.ceil(cfg.bc_steps / cfg.bc_rounds))
-        new = [torch.as_tensor(np.concatenate([p[key] for p in parts])) for key in ("obs_raw", "a_ars")]  # float64
-        bc["obs_raw"], bc["a_ars"] = (torch.cat([bc[key], x]) if key in bc else x for key, x in zip(("obs_raw",
-                                                                                                      "a_ars"), new))
-        norm.update(new[0].numpy())
-        bc["sim_steps"] = bc.get("sim_steps", 0) + len(new[0])
+        new = {key: torch.as_tensor(np.concatenate([p[key] for p in parts])) for key in ("obs_raw", "a_ars")}
+        bc |= {key: torch.cat([bc[key], x]) if key in bc else x for key, x in new.items()}  # all data so far, float64
+        norm.update(new["obs_raw"].numpy())
+        bc["sim_steps"] = bc.get("sim_steps", 0) + len(new["obs_raw"])
         obs = torch.as_tensor(norm(bc["obs_raw"].numpy()), dtype=torch.float32)
         target = bc["a_ars"].float()
         n_batches = cfg.bc_epochs * math.ceil(len(obs) / cfg.minibatch)  # what minibatches() yields
@@ -270,20 +269,18 @@ def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
             s, steps = select_score(pool, model, norm, cfg)
             line += f", scored {s:.3f}"
             bc["sim_steps"] += steps
-            if "best_score" not in bc or s > bc["best_score"]:
-                bc |= {"best_score": s, "best_round": k, "best_actor": copy.deepcopy(model.actor.state_dict()),
-                       "best_norm_n": norm.n, "best_norm_mean": torch.tensor(norm.mean),
-                       "best_norm_m2": torch.tensor(norm.m2)}
+            if "best" not in bc or s > bc["best"]["score"]:
+                bc["best"] = dict(score=s, round=k, actor=copy.deepcopy(model.actor.state_dict()), norm_n=norm.n,
+                                  norm_mean=torch.tensor(norm.mean), norm_m2=torch.tensor(norm.m2))
         print(f"{line}, {time.time() - t0:.0f} s", flush=True)
         bc |= {"round": k + 1, "optimizer": bc_opt.state_dict()}
         if k + 1 < cfg.bc_rounds:  # the last round's state goes with the fine-tuning's first checkpoint
             checkpoint()
-    if "best_score" in bc:
-        model.actor.load_state_dict(bc["best_actor"])
-        norm.n, norm.mean, norm.m2 = bc["best_norm_n"], bc["best_norm_mean"].numpy(), bc["best_norm_m2"].numpy()
-        print(f"behaviour cloning keeps round {bc['best_round'] + 1}'s network (scored {bc['best_score']:.3f})",
-              flush=True)
-        return bc["best_score"]
+    if best := bc.get("best"):
+        model.actor.load_state_dict(best["actor"])
+        norm.n, norm.mean, norm.m2 = best["norm_n"], best["norm_mean"].numpy(), best["norm_m2"].numpy()
+        print(f"behaviour cloning keeps round {best['round'] + 1}'s network (scored {best['score']:.3f})", flush=True)
+        return best["score"]
 
 
 def learn(cfg, model, opt, parts, update):

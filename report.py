@@ -64,6 +64,14 @@ def pronk_stats(episodes):
                                                              ("apex_spread", apex_spread))}
 
 
+def rate(v):  # a success rate, '-' where there is none
+    return "-" if v is None else f"{v:.0%}"
+
+
+def run_steps(rows):  # every step a run simulated: stage 1's env_steps, stage 2's sim_steps (files before it: env_steps)
+    return int(float(rows[-1].get("sim_steps") or rows[-1]["env_steps"]))
+
+
 def per_seed(data, name, key, stage="stage2"):
     """-> {seed: mean of `key` over the seed's evaluation episodes of `stage` ("stage2", "rand_stage2", ...)}."""
     out = {}
@@ -78,7 +86,7 @@ def per_seed(data, name, key, stage="stage2"):
 
 def acceptance(data):
     """The targets over seeds 1-3: rows (what, target, measured, met); met None where a seed's files are missing."""
-    rows, metres, rate, median = [], (lambda v: f"{v:.3f} m"), (lambda v: f"{v:.0%}"), (lambda v: float(np.median(v)))
+    rows, metres, median = [], (lambda v: f"{v:.3f} m"), (lambda v: float(np.median(v)))
 
     def check(what, target, values, limit, shown=metres, combine=min):  # combine(values) against limit; 3 seeds
         have = [values[s] for s in TARGET_SEEDS if values.get(s) is not None]
@@ -153,21 +161,22 @@ def simulated_steps(run_dir, results_dir):
     total = 0
     for path in glob.glob(os.path.join(run_dir, "*", "seed*", "stage[12]", "progress.csv")):
         if rows := load(path):
-            total += int(float(rows[-1].get("sim_steps") or rows[-1]["env_steps"]))
+            total += run_steps(rows)
     for path in glob.glob(os.path.join(results_dir, "*", "seed*", "eval_*.json")):
         total += sum(e["steps"] for e in load(path)["episodes"])
     return total
 
 
 def chain_stage(stage, wall_s, steps, rate, slots, results_dir):
-    """One stage of the chain: a row of CHAIN_TIME, and its line: wall time, steps simulated, ideal time."""
+    """One stage of the chain: a row of CHAIN_TIME; its wall time, steps simulated and ideal time, and the chain's."""
     ideal = steps / (slots * rate)
     with open(os.path.join(results_dir, CHAIN_TIME), "a") as f:
         header = "" if f.tell() else "stage,wall_s,steps,rate,slots\n"
         f.write(header + f"{stage},{wall_s},{steps},{rate},{slots}\n")
     ratio = f", wall / ideal {wall_s / ideal:.2f}" if ideal else ""
     print(f"== {stage}: {wall_s / 60:.1f} min, {steps / 1e6:.2f} M environment steps, ideal {ideal / 60:.1f} min "
-          f"({slots} x {rate:.0f} steps/s){ratio}", flush=True)
+          f"({slots} x {rate:.0f} steps/s){ratio}\n== the chain so far (every row of {CHAIN_TIME}): "
+          + ", ".join(chain_table(results_dir)[-1][1:5]), flush=True)
 
 
 def chain_table(results_dir):
@@ -214,10 +223,6 @@ def summary_rows(data):
     return rows
 
 
-def rate(v):
-    return "-" if v is None else f"{v:.0%}"
-
-
 def results_md(data, results_dir=""):
     """RESULTS.md's tables (the chain's time from results_dir's CHAIN_TIME)."""
     def table(caption, header, rows):  # header: the column names joined by " | "; rows: lists of cells
@@ -249,8 +254,7 @@ def results_md(data, results_dir=""):
                 cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith("pronk") else "-"
                          for k in ("travel", "apex_spread")]
                 each.append([name, seed, stage[-1], *cols, f"{s['success']['mean']:.0%}"])
-            steps = (lambda run: int(float(run[-1].get("sim_steps") or run[-1]["env_steps"])))  # every simulated step
-            budget.append([name, seed, *(f"{steps(run) / 1e6:.2f} M steps, "
+            budget.append([name, seed, *(f"{run_steps(run) / 1e6:.2f} M steps, "
                                          f"{float(run[-1]['wall_time']) / 60:.1f} min" if run else "-"
                                          for run in (entry["progress_stage1"], entry["progress_stage2"]))])
     for task, key in JUMPS:

@@ -161,7 +161,4 @@ if want report; then
   if [ "$DRY_RUN" != 1 ]; then python report.py "$RESULTS_DIR"; fi
   took report
 fi
-if [ "$DRY_RUN" = 1 ]; then echo "dry run: nothing was trained or written"; exit 0; fi
-[ "$RATE" = 0 ] || python -c 'import sys, report; print("== the chain (every row of {}): {}".format(report.CHAIN_TIME,
-", ".join(report.chain_table(sys.argv[1])[-1][1:5])))' "$RESULTS_DIR"
-echo "done: $RESULTS_DIR"
+if [ "$DRY_RUN" = 1 ]; then echo "dry run: nothing was trained or written"; else echo "done: $RESULTS_DIR"; fi
