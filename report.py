@@ -68,7 +68,7 @@ def rate(v):  # a success rate, '-' where there is none
     return "-" if v is None else f"{v:.0%}"
 
 
-def run_steps(rows):  # every step a run simulated: stage 1's env_steps, stage 2's sim_steps (files before it: env_steps)
+def run_steps(rows):  # every step a run simulated: stage 1's env_steps, stage 2's sim_steps (older: env_steps)
     return int(float(rows[-1].get("sim_steps") or rows[-1]["env_steps"]))
 
 
