@@ -207,8 +207,9 @@ def summary_rows(data):
         value = {st: med(list(per_seed(data, name, key, st).values())) for st in STAGES}
         shown = {"max_height": "{:.3f} m", "distance": "{:.3f} m", "jumps": "{:.1f} jumps", "success": "{:.0%}"}[key]
         cells = [shown.format(value[st]) if value[st] is not None else "-" for st in STAGES]
-        if task == "pronk" and value[last] and (apex := med(list(per_seed(data, name, "apex", last).values()))):
-            cells[STAGES.index(last)] += f", apex {apex:.2f} m"
+        for i, st in enumerate(STAGES):  # the pronk: also the apex of its jumps 3+, where it has them
+            if task == "pronk" and value[st] and (apex := med(list(per_seed(data, name, "apex", st).values()))):
+                cells[i] += f", apex {apex:.2f} m"
         paper = PAPER.get((task, robot))
         other = f"{task}_{'rigid' if robot == 'springs' else 'springs'}"
         gain = "-"
