@@ -45,7 +45,7 @@ SEARCH = dict(n_directions=16, n_top=8, step_size=0.03, delta_std=0.025, select_
               restarts=6, restart_frac=0.1, low_pass=True, selector=True, hidden=0)  # low_pass, selector: Sec. II-C's
 # filter and behaviour selector; hidden 0: Eq. (1)'s linear policy (n > 0: a tanh layer of n units, Sec. IV-B)
 RECIPES = {
-    # one budget for both jumps: jump forward gained on 3 M steps over 1.8 M (NOTES: "Recipes")
+    # one budget for both jumps, jump in place's (NOTES: "Recipes", jump forward's stage 1 on 3 M steps)
     "jump_in_place": SEARCH | dict(max_env_steps=3_000_000),
     "jump_forward": SEARCH | dict(max_env_steps=3_000_000),
     "pronk": SEARCH | dict(max_env_steps=2_400_000),

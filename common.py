@@ -90,7 +90,7 @@ def main(script, train, argv, description, defaults, recipes, flags, help_=None)
 
 
 # --- training seeds: a hash of (run seed, role, index, ...), 64 bits with the top bit set ----------
-# evaluate.py's episodes have small seeds (1000-1019, 5000-5049): no training or selection episode replays one.
+# evaluate.py's episodes have small seeds (1000-1039, 5000-5099): no training or selection episode replays one.
 ROLES = ("ars_train", "ars_select", "ppo_rollout", "ppo_select", "ppo_learner", "ars_init")
 
 

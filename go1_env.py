@@ -87,7 +87,7 @@ HOME_Q = np.tile([0.0, math.pi / 4, -math.pi / 2], 4)  # (12,) homing pose [rad]
 TORQUE_LIMIT = [23.7, 23.7, 33.55] * 4  # (12,) motor torque clip [N m]: the authors' (the URDF's calf: 35.55)
 KP = {True: np.full(12, 75.0), False: np.tile([55.0, 60.0, 60.0], 4)}  # springs -> gains
 KD = np.tile([0.8, 1.0, 1.0], 4)  # both robots
-KP_LANDING, KD_LANDING = [60.0] * 12, [1.5] * 12  # softer landing PD (Sec. II-C)
+KP_LANDING, KD_LANDING = [60.0] * 12, [1.5] * 12  # landing PD (Sec. II-C): more damped; springs robot: also softer
 
 # --- observation (Sec. III-A) ------------------------------------------------------------------
 OBS_H, OBS_HDOT, OBS_THETA = 0, 1, 2
@@ -209,7 +209,7 @@ class Go1Env:
         p.setGravity(0, 0, -GRAVITY)
         p.setPhysicsEngineParameter(fixedTimeStep=PHYSICS_DT, numSolverIterations=SOLVER_ITERATIONS,
                                    deterministicOverlappingPairs=1)  # else restoreState leaves
-        # the contact pairs in the order the last episode made them, and episodes differ by 1e-5
+        # the contact pairs in the order the last episode made them, and a replayed episode differs
         self.plane = p.loadURDF("plane.urdf")
         p.changeDynamics(self.plane, -1, lateralFriction=1.0 if rand is None else rand["friction"])
         self.robot_id = robot = self._load_robot(rand)
@@ -239,7 +239,8 @@ class Go1Env:
 
     def _load_robot(self, rand):
         """Load the Go1; a drawn payload rides on it as a fixed child link, one rigid body with the trunk (a separate
-        body on a fixed constraint, even of 10 g, changed how a jump ended); h, x and pitch stay the trunk's own."""
+        body on a fixed constraint changed the dynamics by itself); h, x and pitch stay the trunk's own (NOTES:
+        "Randomisation (Sec. IV-F)", the payload's mount)."""
         p = self.p
         if rand is None or rand["payload_mass"] <= 0.0:
             return p.loadURDF(URDF_PATH, [0, 0, START_Z], flags=p.URDF_USE_SELF_COLLISION)
@@ -285,7 +286,7 @@ class Go1Env:
         if seed is not None:
             self.rng, self.rand_rng = np.random.default_rng(seed), np.random.default_rng([seed, 1])
         if self.randomize:
-            self._build_world(draw_randomization(self.rand_rng))  # a new robot: rebuild and settle it (about 25 ms)
+            self._build_world(draw_randomization(self.rand_rng))  # a new robot: rebuild and settle it
         self.p.restoreState(self._state_id)
         self.t = 0
         pos, self.orn = self._base_pose()
@@ -361,7 +362,7 @@ class Go1Env:
             tau = self._physics_step(q_ref, kp, kd)
             self._track(t0 + (i + 1) * PHYSICS_DT)
             if self._track_energy:
-                energy += sum(abs(t * v) for t, v in zip(tau, self._qd)) * PHYSICS_DT  # [J]
+                energy += sum(abs(t * v) for t, v in zip(tau, self._qd)) * PHYSICS_DT  # joint work [J], springs' in tau
         self._step_energy, self._tau, self.t = energy, tau, self.t + 1
         terminated, reason = self._termination()
         truncated = not terminated and self.t >= self.max_steps
@@ -397,7 +398,7 @@ class Go1Env:
         obs[OBS_H], obs[OBS_HDOT], obs[OBS_THETA] = self.z, vel[2], self.pitch_unwrapped
         obs[OBS_Q], obs[OBS_QDOT] = symmetric(self._q), symmetric(self._qd)
         if self.obs_noise:
-            obs[:OBS_DIM] += self.rng.standard_normal(OBS_DIM) * OBS_NOISE_STD  # = normal(0, std), 5x faster
+            obs[:OBS_DIM] += self.rng.standard_normal(OBS_DIM) * OBS_NOISE_STD  # = normal(0, std), faster
         # the flight flag b. Pronk: airborne now. One jump: latched at take-off (the selector's guard); read as
         # "airborne now", standing before and after the jump looked alike, and a network imitating stage 1 stood still
         if self.flight_flag:
@@ -430,7 +431,7 @@ class Go1Env:
         if self.reward_c.get("d_at_touchdown"):  # r_d paid once, at the first touchdown: the drift, the flight's length
             first, d_bar = landed is not None and len(landed) == 1, (self.jump_distances or [0.0])[0]
             drift, forward = (abs(self.first_landing_forward), self.jump_distances[0]) if first else (None, None)
-        # r_h pays nothing once the first jump has landed: h = 0 is below any h_min
+        # h_until_landing: r_h pays nothing once the first jump has landed (h = 0 is below any h_min)
         h = 0.0 if self.h_until_landing and self.first_landing_forward is not None else self.z
         theta = self.pitch_unwrapped - self.pitch0
         return rewards.stage2_reward(self.task_name, h, self._step_force, drift, forward, delta, theta, done, early,
@@ -542,7 +543,7 @@ class Stage1Controller:
 
 # --- stage 2's network as a controller ----------------------------------------------------------
 def mlp_forward(layers, x):
-    """A [64, 64] tanh network's output (Sec. IV-A): layers [(W, b), ...], tanh between them."""
+    """An MLP's output: layers [(W, b), ...], tanh between them (stage 2's [64, 64], Sec. IV-A; stage 1's hidden)."""
     for W, b in layers[:-1]:
         x = np.tanh(W @ x + b)
     W, b = layers[-1]

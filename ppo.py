@@ -52,7 +52,7 @@ JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_selec
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
             critic_privileged=False, h_until_landing=True, bc_decay=False)
 # Stage 1's jump forward, pronk and flip fail under the cloning's action noise, and their clones learned the failures:
-# cloned without noise, the best-scored round kept (NOTES: "Stage 2 (PPO)").
+# cloned without noise, the best-scored round kept (NOTES: "Recipes", the noise-free cloning).
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
@@ -238,8 +238,8 @@ def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
     """Not in the paper: the actor's mean regressed onto the stage-1 actions in DAgger rounds (Ross et al. 2011),
     each refitting on all data so far (cloned alone, the network lets a knee touch the ground; PPO then makes it land
     safely). With bc_select the best-scored round's network and normaliser are kept and its score returned: a refit
-    can lose what the round before learnt (NOTES: "Cloning"). bc: the cloning's state (round, data, optimiser, best
-    round), which checkpoint() saves after each round; a resumed run goes on with the next round."""
+    can lose what the round before learnt (NOTES: "Stage 2 (PPO)", DAgger rounds). bc: the cloning's state (round,
+    data, optimiser, best round), which checkpoint() saves after each round; a resumed run goes on with the next one."""
     t0 = time.time()
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
     if "optimizer" in bc:

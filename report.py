@@ -279,7 +279,7 @@ def results_md(data, results_dir=""):
         "Paper: Table I, ARS+DRL. Landing force: the peak per foot in contact after a touchdown; hops: the counted "
         "flights after the first.", "motion | stage | seeds | max height [m] | distance [m] | landing force [N] | "
         "hops | success | paper height | paper distance | paper force", motions)]
-    lines += table("Each seed (mean ± std over its evaluation episodes; for the pronk and the back-flip also the "
+    lines += table("Each seed (mean ± std over its evaluation episodes; for the pronk also the "
                    "travel per jump and the apex spread of jumps 3+):", "motion | seed | stage | max height [m] | "
                    "distance [m] | landing force [N] | jumps | travel per jump [m] | apex spread [m] | success", each)
     lines += table("Springs over rigid, stage 2, seed by seed:", "task | seed | springs [m] | rigid [m] | gain", gains)

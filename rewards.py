@@ -41,23 +41,23 @@ STAGE1 = {
 # h_n the jump's height over h_min; jump forward: k_d times the first flight's length.
 STAGE2 = {
     "jump_in_place": dict(a_h=0.05, h_min=0.45, h_max=1.3,  # r_h on trunk height z [m] (Table IV: a_h 0.01, h_min 0.29)
-                          a_c=1.5e-4, f_min=800.0,  # r_c on average foot force [N]
+                          a_c=1.5e-4, f_min=800.0,  # r_c on the force per foot in contact [N]
                           a_d=3.0, b_d=5.0,  # r_d = g_d(d), d = horizontal drift [m] (Table IV: 6.5e-4, 40)
                           a_s=3e-3, b_s=0.1,  # r_s = g_s(|delta tau|) [N m]
                           a_theta=4.2e-3, b_theta=26.0,  # r_theta = g_theta(theta) [rad]
                           m=0.25,  # end penalty -m h_bar on early termination
-                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
+                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (11): every step)
     "jump_forward": dict(a_h=0.02, h_min=0.45, h_max=1.1, a_c=1.2e-4, f_min=800.0,  # Table IV: a_h 6.5e-3, h_min 0.29
                          k_d=3.0, d_max=2.0,  # r_d = k_d clip(d, 0, d_max) (Table IV: k_d 1.52e-2 a step, d_max 1.3)
                          a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
                          b=0.025,  # end bonus b (h_bar + d_bar) without early termination
-                         d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (8): every step)
+                         d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (11): every step)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
     # the pronk: jump forward's r_h from h_min 0.45 m (0.29 m paid standing still) and end bonus, d_bar the travel;
     # this reward pays a fast, low shuffle, not a pronk (NOTES: "Before the final retraining")
     "pronk": dict(a_h=6.5e-3, h_min=0.45, h_max=1.0, b=0.5,  # h_max, b chosen here
                   a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
-                  a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the motor energy of the step [J] (chosen here)
+                  a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the step's joint work [J] (chosen here)
                   w_j=1.0, l_j=0.5, good=0.5,  # r_j per landed jump with p_sj >= good (chosen here; STAGE1's p_sj)
                   d_bonus_max=12.0),  # the bonus pays d_bar up to 12 m (chosen here)
     "backflip": dict(a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
@@ -181,10 +181,11 @@ def r_theta(theta, c):
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
                   landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
     """Dense stage-2 reward of one policy step: (total, terms), Eq. (8); c: the constants (default STAGE2[task]).
-    Now: trunk height h, r_d's drift and forward (None: not paid) [m], mean force per foot in contact f [N], delta_tau
-    (6,) [N m], pitch theta [rad]; done: the last step; early: ended by early termination; h_bar, d_bar: the largest
-    height and the bonus's distance [m]. Pronk: the step's energy [J]; on the step a jump lands, landed_jumps = [(apex
-    rise, distance), ...] so far. Back-flip: the backward rotation now and its largest so far [rad]."""
+    Now: trunk height h, r_d's drift and forward (None: not paid) [m], f the control step's peak of the force per foot
+    in contact [N], delta_tau (6,) [N m], pitch theta [rad]; done: the last step; early: ended by early termination;
+    h_bar, d_bar: the largest height and the bonus's distance [m]. Pronk: the step's energy [J]; on the step a jump
+    lands, landed_jumps = [(apex rise, distance), ...] so far. Back-flip: the backward rotation now and its largest
+    so far [rad]."""
     c = STAGE2[task] if c is None else c
     # Appendix B-2: the back-flip's r_theta pays a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1)
     theta_term = c["a_theta"] * normalise(back_pitch, 2 * math.pi) if task == "backflip" else r_theta(theta, c)
@@ -205,7 +206,8 @@ def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_b
 
 # --- Appendix B-1: the pronk's stage-2 terms -----------------------------------------------------
 def r_p(energy, c):
-    """Eq. (15): g_p(E), little motor energy [J] per step (Appendix B-1)."""
+    """Eq. (15): g_p(E) (Appendix B-1), E the step's joint work, sum |tau qdot| dt over the joints [J]: the paper's
+    actuator energy, with the spring torque in tau (the joint's whole torque, as go1_env sums it)."""
     return kernel(energy, c["a_p"], c["b_p"])
 
 
