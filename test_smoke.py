@@ -1084,13 +1084,13 @@ def test_a_bad_seeds_value_stops_the_chain_before_anything_runs(tmp_path):
 def test_results_targets_are_checked_over_seeds(tmp_path):
     # a results tree of three seeds made from the committed evaluations, with hand-set figures
     import report
-    src = os.path.join(HERE, "results", "per_line")
+    src = os.path.join(HERE, "results")
     for name in ("jump_forward_springs", "jump_forward_rigid"):
         for seed in (1, 2, 3):
             d = tmp_path / name / f"seed{seed}"
             d.mkdir(parents=True)
             for stage in ("stage1", "stage2"):
-                rep = json.load(open(os.path.join(src, name, f"eval_{stage}.json")))
+                rep = json.load(open(os.path.join(src, name, "seed1", f"eval_{stage}.json")))
                 (d / f"eval_{stage}.json").write_text(json.dumps(rep))
     data = report.collect(str(tmp_path))
     assert list(data["jump_forward_springs"]) == [1, 2, 3]
@@ -1123,14 +1123,15 @@ def test_results_targets_are_checked_over_seeds(tmp_path):
     assert "| jump_in_place_rigid, stage 2 max height: median over seeds | >= 1.00 m | - | - |" in report.results_md(
         data)
     # the pronk, the back-flip and the jump-in-place drift, over three hand-set seeds
-    for name in ("pronk_springs", "backflip_springs", "jump_in_place_springs"):
-        rep = json.load(open(os.path.join(src, name, "eval_stage2.json")))
+    for name in ("pronk_springs", "backflip_springs", "jump_in_place_springs"):  # the pronk: its stage 1's jumps
+        rep = json.load(open(os.path.join(src, name, "seed1", f"eval_stage{1 if name == 'pronk_springs' else 2}.json")))
         data[name] = {seed: {"stage1": None, "stage2": json.loads(json.dumps(rep)), "rand_stage1": None,
                              "rand_stage2": None} for seed in (1, 2, 3)}
     for seed, rate in zip((1, 2, 3), (0.95, 0.85, 0.70)):
         data["backflip_springs"][seed]["stage2"]["summary"]["success"]["mean"] = rate
     for seed, drift in zip((1, 2, 3), (0.05, -0.25, 0.1)):
         data["jump_in_place_springs"][seed]["stage2"]["summary"]["distance"]["mean"] = drift
+        data["pronk_springs"][seed]["stage2"]["summary"]["jumps"]["mean"] = 6.0
     r = rows()
     assert r["backflip_springs, stage 2 flips landed: median seed"] == ("85%", True)
     assert r["backflip_springs, stage 2 flips landed: worst seed"] == ("70%", True)
@@ -1402,16 +1403,18 @@ def test_backflip_stage1_by_hand():
 
 def test_backflip_stage1_bonus_follows_the_episode_success():
     """The env hands the reward its own success verdict: the bonus is paid exactly when the flip
-    lands. The committed stage-1 flip lands on evaluation seed 1000 and not on 1019 (eval_stage1.json)."""
+    lands. The committed stage-1 flip (seed 1) lands most of its noisy evaluation episodes, not all."""
     import evaluate
-    _, env, flip = evaluate.policy_env(os.path.join(HERE, "results", "per_line", "backflip_springs", "stage1.npz"))
+    _, env, flip = evaluate.policy_env(os.path.join(HERE, "results", "backflip_springs", "seed1", "stage1.npz"))
     seen = set()
-    for seed in (1000, 1019):
+    for seed in range(1000, 1040):  # until a landed and a failed flip are both seen
         total, info, _ = go1_env.run_episode(env, flip, seed=seed)
         landed = info["metrics"]["success"]
         seen.add(landed)
         assert info["terms"]["r_bonus"] == (rewards.STAGE1["backflip"]["b"] if landed else 0.0)
         assert total == pytest.approx(sum(info["terms"].values()))
+        if seen == {True, False}:
+            break
     assert seen == {True, False}
     obs, info = env.reset(seed=0)
     done = False
@@ -1482,7 +1485,7 @@ def test_jump_forward_travel_paid(monkeypatch, rule):
     c = rewards.STAGE2["jump_forward"] | (dict(d_at_touchdown=False, k_d=1.52e-2) if rule == "table_iv" else {})
     monkeypatch.setitem(rewards.STAGE2, "jump_forward", c)
     # the committed stage-1 jump drives: it lands about 0.86 m ahead
-    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
+    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/jump_forward_springs/seed1/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_forward", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True)
     paid, landings = [], [0]
@@ -1532,7 +1535,7 @@ def test_env_pays_the_changed_stage1_reward(monkeypatch):
     # The same jump (the committed stage-1 forward jump, no noise) under the table's constants and
     # under h_f = 0.6, d_f = 2.0 (a student's edit of rewards.py): the motion is the same, and each
     # end reward is Eq. (7) plus the bonus with its own constants
-    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_forward_springs/stage1.npz"))
+    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/jump_forward_springs/seed1/stage1.npz"))
     springs = meta["robot"] == "springs"
     paid, motion, table = {}, {}, rewards.STAGE1["jump_forward"]
     for reward in ("", "h_max=0.6,d_max=2.0"):
@@ -1559,7 +1562,7 @@ def test_jump_in_place_height_stops_paying_at_the_first_landing(monkeypatch, h_u
     c = dict(rewards.STAGE2["jump_in_place"], h_min=0.2)
     monkeypatch.setitem(rewards.STAGE2, "jump_in_place", c)
     # the committed rigid stage-1 jump drives: one jump, then it stands
-    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"))
+    arrays, meta = go1_env.load_policy(os.path.join(HERE, "results/jump_in_place_rigid/seed1/stage1.npz"))
     springs = meta["robot"] == "springs"
     env = Go1Env("jump_in_place", springs=springs, obs_noise=False, reward_stage=2, flight_flag=True,
                  h_until_landing=h_until_landing)
@@ -1945,8 +1948,8 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
     # the course's spring exercise changes springs.py's defaults: a file keeps the robot it was trained on
     import dataclasses
     import evaluate
-    path = os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz")
-    committed_file = os.path.join(HERE, "results/per_line/jump_in_place_springs/eval_stage1.json")
+    path = os.path.join(HERE, "results/jump_in_place_springs/seed1/stage1.npz")
+    committed_file = os.path.join(HERE, "results/jump_in_place_springs/seed1/eval_stage1.json")
     committed = json.load(open(committed_file))["episodes"][0]
 
     trained = go1_env.load_policy(path)[1]["config"]["spring_params"]
@@ -1974,7 +1977,7 @@ def test_a_policy_file_keeps_its_robot(tmp_path, monkeypatch, capsys):
         evaluate.evaluate(old, episodes=1, seed=1000)
     # the rigid robot has no springs to set
     with pytest.raises(ValueError, match="are for the springs robot"):
-        evaluate.evaluate(os.path.join(HERE, "results/per_line/jump_in_place_rigid/stage1.npz"), 1,
+        evaluate.evaluate(os.path.join(HERE, "results/jump_in_place_rigid/seed1/stage1.npz"), 1,
                           springs={"k_calf": 30.0})
 
 
@@ -2046,7 +2049,7 @@ def test_early_stopping_rule_on_a_hand_made_score_sequence():
 
 def test_gui_without_a_display_is_a_one_line_error():
     env = {k: v for k, v in os.environ.items() if k != "DISPLAY"}
-    policy = os.path.join(HERE, "results/per_line/jump_in_place_springs/stage1.npz")
+    policy = os.path.join(HERE, "results/jump_in_place_springs/seed1/stage1.npz")
     out = subprocess.run([sys.executable, "evaluate.py", policy, "--gui"], cwd=HERE, env=env, capture_output=True,
                          text=True, timeout=60)
     assert out.returncode == 2
@@ -2056,11 +2059,12 @@ def test_gui_without_a_display_is_a_one_line_error():
 
 def test_compare_reports_medians_and_paired_differences():
     import evaluate
-    p = os.path.join(HERE, "results", "per_line")
+    p = os.path.join(HERE, "results")
     # three files a group, so that a median is not a mean
-    a = [os.path.join(p, n, "stage1.npz")
+    a = [os.path.join(p, n, "seed1", "stage1.npz")
          for n in ("jump_in_place_springs", "jump_forward_springs", "backflip_springs")]
-    b = [os.path.join(p, n, "stage1.npz") for n in ("jump_in_place_rigid", "jump_forward_rigid", "backflip_rigid")]
+    b = [os.path.join(p, n, "seed1", "stage1.npz")
+         for n in ("jump_in_place_rigid", "jump_forward_rigid", "backflip_rigid")]
     h = {f: evaluate.evaluate(f, 1)["summary"]["max_height"]["mean"] for f in a + b}
     lines, means, _ = evaluate.compare([a, b], episodes=1)
     assert len(lines) == 4 and lines[1].startswith("group 1 (3)") and lines[3].startswith("group 2 - group 1")
@@ -2077,8 +2081,8 @@ def test_compare_reports_medians_and_paired_differences():
 
 def test_compare_writes_its_json_and_figure(tmp_path, capsys):
     import evaluate
-    p = os.path.join(HERE, "results", "per_line")
-    a, b = (os.path.join(p, f"jump_in_place_{robot}", "stage1.npz") for robot in ("springs", "rigid"))
+    p = os.path.join(HERE, "results")
+    a, b = (os.path.join(p, f"jump_in_place_{robot}", "seed1", "stage1.npz") for robot in ("springs", "rigid"))
     out, fig = str(tmp_path / "c.json"), str(tmp_path / "c.png")
     evaluate.main(["--compare", a, b, "--labels", "springs,rigid", "--episodes", "1", "--json", out, "--plot", fig])
     printed = capsys.readouterr().out.splitlines()
