@@ -14,7 +14,7 @@ if [ "$SMOKE" = 1 ]; then RUN=${RUN:-runs/exercises_smoke}; OUT=${OUT:-$RUN/resu
 RUN=${RUN:-runs/exercises} OUT=${OUT:-results/exercises}
 for e in $EXERCISES; do [[ " $ALL " == *" $e "* ]] || die "unknown exercise '$e'; choose from: $ALL"; done
 for s in $SEEDS; do [[ "$s" =~ ^[1-9][0-9]*$ ]] || die "SEEDS must be positive integers, got '$s'"; done
-# the budgets: stage 1 on 0.5 M steps (about 6 min a run on a 2-core CPU), stage 2 on 0.3 M fine-tuning steps
+# the budgets: stage 1 on 0.5 M steps, stage 2 on 0.3 M fine-tuning steps (times: EXERCISES.md, each "Cost")
 S1=max_env_steps=500000 S2=finetune_steps=300000 EVAL="--episodes 20 --seed 1000"
 if [ "${SMOKE:-0}" = 1 ]; then
   S1=max_env_steps=600,n_directions=2,n_top=1,select_episodes=2 EVAL="--episodes 1 --seed 1000"

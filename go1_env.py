@@ -5,7 +5,7 @@ policy files of both stages. numpy + pybullet only.
     env = Go1Env("jump_in_place", springs=True, obs_noise=True, seed=0)   # render=True: the PyBullet GUI
     obs, info = env.reset()
     obs, reward, terminated, truncated, info = env.step(action)   # action in [-1, 1]^6
-    python go1_env.py            # open-loop crouch-and-extend jump, rigid vs springs
+    python go1_env.py            # open-loop crouch-and-extend jump and the drop test, rigid vs springs
 
 Observation (Sec. III-A), 15-D, 16-D with the flight flag: [h, hdot, theta, q_bar (6), qdot_bar (6), (b)]: trunk-origin
 height [m], its vertical velocity [m/s], pitch [rad] (the trunk x-axis' angle in the world x-z plane, unwrapped, nose

@@ -55,13 +55,13 @@ def collect(results_dir):
 
 
 def pronk_stats(episodes):
-    """Means over episodes of the travel per jump, and the mean apex and apex spread of jumps 3+ (None where no
-    episode has them)."""
-    travel = [e["distance"] / len(e["jump_distances"]) for e in episodes if e.get("jump_distances")]
+    """The travel per jump (all episodes' travel over all their counted jumps), and the means over episodes of
+    the apex and apex spread of jumps 3+ (None where there are no jumps, or no episode has four)."""
+    n_jumps = sum(len(e.get("jump_distances") or []) for e in episodes)
     later = [e["apex_heights"][2:] for e in episodes if len(e.get("apex_heights") or []) >= 4]
     apex, apex_spread = [float(np.mean(a)) for a in later], [float(np.std(a)) for a in later]
-    return {k: float(np.mean(v)) if v else None for k, v in (("travel", travel), ("apex", apex),
-                                                             ("apex_spread", apex_spread))}
+    return {"travel": float(sum(e["distance"] for e in episodes) / n_jumps) if n_jumps else None,
+            **{k: float(np.mean(v)) if v else None for k, v in (("apex", apex), ("apex_spread", apex_spread))}}
 
 
 def rate(v):  # a success rate, '-' where there is none
@@ -119,7 +119,7 @@ def acceptance(data):
                  if (r := per_seed(data, f"{task}_rigid", "landing_force").get(s)) is not None}
         check(f"{task}: springs' landing force over rigid's, medians of stage 2", "<= +0%", force, 0.0,
               lambda v: f"{v:+.1%}", gain)
-    count, newtons = (lambda v: f"{v:.1f}"), (lambda v: f"{v:.2f}")
+    count, two_places = (lambda v: f"{v:.1f}"), (lambda v: f"{v:.2f}")
     for name, key, what, target, limit, shown, combine in (  # stage 2 of the pronk and the back-flip
             ("pronk", "jumps", "jumps 0.10 m high in 6 s: worst", ">= 5", 5, count, min),
             ("pronk", "apex", "mean apex of jumps 3+: worst", ">= 0.45 m", 0.45, metres, min),
@@ -139,7 +139,7 @@ def acceptance(data):
           {s: v - one[s] for s, v in two.items() if s in one}, 0.0, lambda v: f"{v:+.0%} (the smallest change)")
     v_loss = {s: max([float(r["v_loss"]) for name in data for r in (data[name].get(s) or {}).get("progress_stage2")
                       or [] if r.get("v_loss")], default=None) for s in TARGET_SEEDS}
-    check("every stage-2 run: the largest value loss over its updates, the worst seed", "<= 5", v_loss, 5.0, newtons,
+    check("every stage-2 run: the largest value loss over its updates, the worst seed", "<= 5", v_loss, 5.0, two_places,
           max)
     for task, floor in (("jump_in_place", 0.9), ("jump_forward", 0.8)):  # randomised robots, seed 1 only
         r, nominal = (per_seed(data, f"{task}_springs{x}", "success", "rand_stage2").get(1) for x in ("_rand", ""))
@@ -255,7 +255,8 @@ def results_md(data, results_dir=""):
                 cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith("pronk") else "-"
                          for k in ("travel", "apex_spread")]
                 each.append([name, seed, stage[-1], *cols, f"{s['success']['mean']:.0%}"])
-            budget.append([name, seed, *(f"{run_steps(run) / 1e6:.2f} M steps, "
+            old = (lambda run: run is entry["progress_stage2"] and "sim_steps" not in run[-1])  # PPO's steps only
+            budget.append([name, seed, *(f"{run_steps(run) / 1e6:.2f} M steps{' (PPO only)' if old(run) else ''}, "
                                          f"{float(run[-1]['wall_time']) / 60:.1f} min" if run else "-"
                                          for run in (entry["progress_stage1"], entry["progress_stage2"]))])
     for task, key in JUMPS:

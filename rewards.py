@@ -16,7 +16,7 @@ import numpy as np
 STAGE1 = {
     "jump_in_place": dict(h_max=0.9,  # h_f [m] cap on the trunk's rise over its start height
                           a_theta=0.3, b_theta=0.0225,  # pitch kernel a exp(-theta^2 / b) (authors' code; b = 0.15^2)
-                          a_d=0.05, b_d=0.05,  # drift kernel a exp(-d^2 / b) on the largest |x| reached [m]
+                          a_d=0.05, b_d=0.05,  # drift kernel a exp(-d^2 / b) on the largest |x - x0| [m]
                           c_h=0.7, b=0.1, q=0.08, m=0.064),  # height weight c_h; bonus b, penalty q + m h_n (Eq. (6))
     "jump_forward": dict(h_max=0.3, a_theta=0.25, b_theta=0.0225, d_max=1.3, c_d=0.5,  # h_f, d_f [m]; c_d weighs d_n
                          c_h=0.25,  # Table III prints 25, a typo: the authors' code has 0.25 (25 swamps the rest)
@@ -152,7 +152,8 @@ def r_h(h, c):
 
 
 def r_c(f, c):
-    """Eq. (10): -a_c f if f >= f_min, else 0 (the whole average force once past the threshold)."""
+    """Eq. (10): -a_c f if f >= f_min, else 0 (the whole force once past the threshold); f: the force per foot in
+    contact (go1_env passes the control step's peak of it) [N]."""
     return -c["a_c"] * f if f >= c["f_min"] else 0.0
 
 
