@@ -114,8 +114,7 @@ BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a succe
 # more than 50 ms while the trunk falls, and would count (and set "distance")
 MIN_FLIGHT_RISE = 0.02  # [m]
 LANDING_WINDOW = 0.1  # [s] after a touchdown that ends a flight of MIN_FLIGHT_TIME: where landing_force is read
-# [m] a pronk jump's apex over the standing height z0 in the metrics: lower flights are a gait, not a pronk. The
-# rewards see every flight of MIN_FLIGHT_RISE.
+# [m] a pronk jump's apex over the standing height z0 (r_j's rise_min too): lower flights are a gait, not a pronk
 PRONK_MIN_RISE = 0.10
 
 # --- domain randomisation (Table II; friction is not in it): (nominal, low, high) per quantity --
@@ -436,7 +435,8 @@ class Go1Env:
         theta = self.pitch_unwrapped - self.pitch0
         return rewards.stage2_reward(self.task_name, h, self._step_force, drift, forward, delta, theta, done, early,
                                      self.m_max_z, d_bar, energy=self._step_energy, landed_jumps=landed,
-                                     back_pitch=-theta, max_back_pitch=self.m_max_back_pitch, c=self.reward_c)
+                                     back_pitch=-theta, max_back_pitch=self.m_max_back_pitch, c=self.reward_c,
+                                     t_n=self.t / self.max_steps, tilt=math.acos(min(self.upright(), 1.0)))
 
     def counted_jumps(self):
         """(apex z, length) of the flights the metrics count as jumps (the pronk's: PRONK_MIN_RISE high)."""

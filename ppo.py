@@ -59,8 +59,10 @@ RECIPES = {
     # r_d pays the first flight's length at its touchdown, and the travel tells V whether that is still to come; after
     # the noise-free clone the score climbs slowly, so it waits 30 scorings (NOTES: "Recipes")
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
-    # as jump forward (the critic sees the travel), r_h pays every jump; a larger std (NOTES: "Recipes", the pronk)
-    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30, log_std_init=-2.0),
+    # as jump forward (the critic sees the travel), r_h pays every jump; half the budget: the probes' best networks
+    # came by 0.45 M steps (NOTES: "Before the final retraining", the pronk)
+    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30,
+                                      finetune_steps=1_000_000),
     # cloned in 15 longer rounds of 40 epochs, each fit's lr falling from 1e-3 to 0, to learn the tuck's few steps;
     # fine-tuned at std 0.01 and lr 2e-5 (higher: no flips), on 16 k-step rollouts and 32 scoring episodes
     # (NOTES: "Back-flip")

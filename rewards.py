@@ -53,13 +53,17 @@ STAGE2 = {
                          b=0.025,  # end bonus b (h_bar + d_bar) without early termination
                          d_at_touchdown=True),  # r_d paid once, at the first touchdown (Eq. (11): every step)
     # --- Appendix B: pronk and back-flip (structure from the paper, constants as marked) ------------
-    # the pronk: jump forward's r_h from h_min 0.45 m (0.29 m paid standing still) and end bonus, d_bar the travel;
-    # this reward pays a fast, low shuffle, not a pronk (NOTES: "Before the final retraining")
-    "pronk": dict(a_h=6.5e-3, h_min=0.45, h_max=1.0, b=0.5,  # h_max, b chosen here
-                  a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1, a_theta=4.2e-3, b_theta=26.0,
-                  a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the step's joint work [J] (chosen here)
-                  w_j=1.0, l_j=0.5, good=0.5,  # r_j per landed jump with p_sj >= good (chosen here; STAGE1's p_sj)
-                  d_bonus_max=12.0),  # the bonus pays d_bar up to 12 m (chosen here)
+    # the pronk, its constants chosen here: r_j pays the jumps (low, even ones: p_sj's caps), r_h only up to h_max,
+    # r_theta the trunk's tilt (pitch and roll: its falls were rolls), an end bonus of about two good jumps
+    # (NOTES: "Before the final retraining", the pronk)
+    "pronk": dict(a_h=0.01, h_min=0.45, h_max=0.6,  # r_h from 0.45 m (from 0.29 m standing is paid)
+                  a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
+                  a_theta=0.02, b_theta=26.0,  # r_theta = g_theta(tilt), 5x jump forward's a_theta
+                  a_p=2e-3, b_p=0.05,  # r_p = g_p(E), E the step's joint work [J]
+                  w_j=4.0, l_j=0.5, good=0.7,  # r_j per landed jump with p_sj >= good (the authors' good jump)
+                  rise_min=0.10,  # [m] r_j counts a jump rising this much over the start, the metrics' pronk jump
+                  p_rise_max=0.15, p_d_max=0.4,  # [m] p_sj's caps on a jump's rise and length (STAGE1's: 0.45, 0.6)
+                  b=10.0, m=10.0),  # end: bonus b without early termination, else -m (1 - t_n)
     "backflip": dict(a_h=6.5e-3, h_min=0.29, h_max=1.2, a_c=1.2e-4, f_min=800.0, a_s=3e-3, b_s=0.1,
                      a_theta=1e-2,  # r_theta = a_theta theta_n: proportional to the backward rotation (chosen here)
                      w_bonus=1.0),  # end bonus w_bonus h_bar theta_n without early termination (chosen here)
@@ -180,28 +184,29 @@ def r_theta(theta, c):
 
 
 def stage2_reward(task, h, f, drift, forward, delta_tau, theta, done, early, h_bar, d_bar, energy=0.0,
-                  landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, c=None):
+                  landed_jumps=None, back_pitch=0.0, max_back_pitch=0.0, t_n=0.0, tilt=0.0, c=None):
     """Dense stage-2 reward of one policy step: (total, terms), Eq. (8); c: the constants (default STAGE2[task]).
     Now: trunk height h, r_d's drift and forward (None: not paid) [m], f the control step's peak of the force per foot
     in contact [N], delta_tau (6,) [N m], pitch theta [rad]; done: the last step; early: ended by early termination;
     h_bar, d_bar: the largest height and the bonus's distance [m]. Pronk: the step's energy [J]; on the step a jump
-    lands, landed_jumps = [(apex rise, distance), ...] so far. Back-flip: the backward rotation now and its largest
-    so far [rad]."""
+    lands, landed_jumps = [(apex rise, distance), ...] so far, t_n = time / time limit, tilt the trunk's angle from
+    upright, pitch and roll [rad]. Back-flip: the backward rotation now and its largest so far [rad]."""
     c = STAGE2[task] if c is None else c
-    # Appendix B-2: the back-flip's r_theta pays a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1)
-    theta_term = c["a_theta"] * normalise(back_pitch, 2 * math.pi) if task == "backflip" else r_theta(theta, c)
+    # Appendix B-2: the back-flip's r_theta pays a_theta theta_n, theta_n = clip(backward rotation / 2 pi, 0, 1);
+    # the pronk's keeps the trunk upright, its tilt in place of the pitch
+    theta_term = (c["a_theta"] * normalise(back_pitch, 2 * math.pi) if task == "backflip" else
+                  r_theta(tilt if task == "pronk" else theta, c))
     terms = {"r_h": r_h(h, c), "r_c": r_c(f, c), "r_s": r_s(delta_tau, c), "r_theta": theta_term}
     if task == "backflip":  # Appendix B-2: no r_d; the bonus of Eq. (17)
         terms["r_bonus"] = c["w_bonus"] * h_bar * normalise(max_back_pitch, 2 * math.pi) if done and not early else 0.0
     elif task == "jump_in_place":  # Eq. (12): the end penalty -m h_bar on early termination
         terms |= {"r_d": r_d_jip(drift, h_bar, c), "r_bonus": -c["m"] * h_bar if done and early else 0.0}
     else:  # Eq. (12): the end bonus b (h_bar + d_bar) without early termination
-        if task == "pronk":  # Eq. (15): r_p and r_j in r_d's place (r_j pays each jump's length)
-            p_j = [p_single_jump(hh, dd, STAGE1["pronk"]) for hh, dd in landed_jumps or ()]  # [] between landings
-            terms |= {"r_p": r_p(energy, c), "r_j": r_j(p_j, c)}
+        if task == "pronk":  # Eq. (15): r_p and r_j in r_d's place; the bonus b, or a fall's cost -m (1 - t_n)
+            terms |= {"r_p": r_p(energy, c), "r_j": r_j(pronk_jumps(landed_jumps, c), c),
+                      "r_bonus": (-c["m"] * (1.0 - t_n) if early else c["b"]) if done else 0.0}
         else:
-            terms["r_d"] = r_d_jf(forward, c)
-        terms["r_bonus"] = c["b"] * (h_bar + min(d_bar, c.get("d_bonus_max", d_bar))) if done and not early else 0.0
+            terms |= {"r_d": r_d_jf(forward, c), "r_bonus": c["b"] * (h_bar + d_bar) if done and not early else 0.0}
     return sum(terms.values()), terms
 
 
@@ -210,6 +215,15 @@ def r_p(energy, c):
     """Eq. (15): g_p(E) (Appendix B-1), E the step's joint work, sum |tau qdot| dt over the joints [J]: the paper's
     actuator energy, with the spring torque in tau (the joint's whole torque, as go1_env sums it)."""
     return kernel(energy, c["a_p"], c["b_p"])
+
+
+def pronk_jumps(landed_jumps, c):
+    """p_sj (Eq. (13), STAGE1's weights, c's caps) of the landed jumps that rise rise_min, if the one landing now
+    does; else [] (no r_j). landed_jumps: [(apex rise, length), ...] [m] on the step a jump lands, else None."""
+    if not landed_jumps or landed_jumps[-1][0] < c["rise_min"]:
+        return []
+    caps = STAGE1["pronk"] | dict(h_max=c["p_rise_max"], d_max=c["p_d_max"])
+    return [p_single_jump(h, d, caps) for h, d in landed_jumps if h >= c["rise_min"]]
 
 
 def r_j(p_jumps, c):

@@ -1429,15 +1429,25 @@ def test_pronk_and_backflip_stage2_terms_by_hand():
     c = rewards.STAGE2["pronk"]
     assert rewards.r_p(10.0, c) == pytest.approx(2e-3 * math.exp(-0.5))
     p = [0.8, 0.8]
-    assert rewards.r_j(p, c) == pytest.approx(1.0 * 0.8 * (1.0 + 0.5))
+    assert rewards.r_j(p, c) == pytest.approx(4.0 * 0.8 * (1.0 + 0.5))
     assert rewards.r_j([0.8, 0.3], c) == 0.0  # the landed jump is below the threshold
+    # p_sj of the jumps that rise 0.10 m, capped at 0.15 m rise and 0.4 m length; none if the one landing is lower
+    assert rewards.pronk_jumps([(0.05, 0.5)], c) == [] and rewards.pronk_jumps(None, c) == []
+    assert rewards.pronk_jumps([(0.3, 0.9)], c) == pytest.approx([1.0])
+    assert rewards.pronk_jumps([(0.3, 0.9), (0.05, 0.3)], c) == []
+    p_last = 0.3 * 0.1 / 0.15 + 0.7 * 0.5
+    assert rewards.pronk_jumps([(0.3, 0.9), (0.09, 0.3), (0.1, 0.2)], c) == pytest.approx([1.0, p_last])
     total, terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.0, False, False, 0.8, 0.2,
                                          energy=0.0, landed_jumps=[(0.45, 0.6)])
-    assert terms["r_j"] == pytest.approx(1.0 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms and terms["r_bonus"] == 0.0
-    # Eq. (12)'s end bonus, lost by a fall; it pays the travel up to d_bonus_max = 12 m
-    for early, d_bar, bonus in ((False, 0.2, 0.5 * (0.8 + 0.2)), (False, 15.0, 0.5 * (0.8 + 12.0)), (True, 0.2, 0.0)):
-        terms = rewards.stage2_reward("pronk", 0.4, 0.0, 0.0, 0.2, np.zeros(6), 0.0, True, early, 0.8, d_bar)[1]
-        assert terms["r_bonus"] == pytest.approx(bonus) and terms["r_h"] == 0.0  # r_h from 0.45 m: not standing
+    assert terms["r_j"] == pytest.approx(4.0 * 1.0 * (0.0 + 0.5)) and "r_d" not in terms and terms["r_bonus"] == 0.0
+    assert terms["r_h"] == pytest.approx(0.01 * 0.5)
+    # r_theta reads the trunk's tilt from upright (pitch and roll), not the pitch
+    terms = rewards.stage2_reward("pronk", 0.5, 0.0, 0.0, 0.2, np.zeros(6), 0.3, False, False, 0.8, 0.2, tilt=0.1)[1]
+    assert terms["r_theta"] == pytest.approx(0.02 * math.exp(-26.0 * 0.1))
+    # the end: the bonus b when it ends upright at the time limit, -m (1 - t_n) for a fall; r_h only 0.45-0.6 m
+    for h, early, t_n, bonus in ((0.4, False, 1.0, 10.0), (0.7, True, 0.25, -10.0 * 0.75), (0.7, True, 0.9, -1.0)):
+        terms = rewards.stage2_reward("pronk", h, 0.0, 0.0, 0.2, np.zeros(6), 0.0, True, early, 0.8, 3.0, t_n=t_n)[1]
+        assert terms["r_bonus"] == pytest.approx(bonus) and terms["r_h"] == 0.0
     cb = rewards.STAGE2["backflip"]
     total, terms = rewards.stage2_reward("backflip", 0.6, 0.0, 0.0, 0.0, np.zeros(6), -math.pi, True, False,
                                          1.0, 0.0, back_pitch=math.pi, max_back_pitch=2 * math.pi)
