@@ -255,10 +255,11 @@ def results_md(data, results_dir=""):
                 cols += [f"{p[k]:.3f}" if p[k] is not None and name.startswith("pronk") else "-"
                          for k in ("travel", "apex_spread")]
                 each.append([name, seed, stage[-1], *cols, f"{s['success']['mean']:.0%}"])
-            old = (lambda run: run is entry["progress_stage2"] and "sim_steps" not in run[-1])  # PPO's steps only
-            budget.append([name, seed, *(f"{run_steps(run) / 1e6:.2f} M steps{' (PPO only)' if old(run) else ''}, "
+            one, two = entry["progress_stage1"], entry["progress_stage2"]
+            ppo_only = " (PPO only)" if two and "sim_steps" not in two[-1] else ""  # a stage 2 from before sim_steps
+            budget.append([name, seed, *(f"{run_steps(run) / 1e6:.2f} M steps{mark}, "
                                          f"{float(run[-1]['wall_time']) / 60:.1f} min" if run else "-"
-                                         for run in (entry["progress_stage1"], entry["progress_stage2"]))])
+                                         for run, mark in ((one, ""), (two, ppo_only)))])
     for task, key in JUMPS:
         s, r = (per_seed(data, f"{task}_{robot}", key) for robot in ("springs", "rigid"))
         gains += [[f"{task} ({key.replace('_', ' ')})", seed, f"{s[seed]:.3f}", f"{r[seed]:.3f}",
