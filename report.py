@@ -151,7 +151,7 @@ def acceptance(data):
 
 # --- the chain's own time (run_all.sh): wall time against the ideal, steps / (slots x one Go1Env's rate) -------
 CHAIN_TIME = "chain_time.csv"  # in the results folder: a row per stage the chain ran (stage, wall_s, steps, rate,
-# slots); a chain continued after a kill adds rows, and its time is their sum
+# slots, seeds); a chain continued after a kill adds rows, and its time is their sum
 REFERENCE_RATE = 2000.0  # [policy steps/s] times are also given scaled to a machine where one Go1Env runs this fast
 
 
@@ -167,29 +167,36 @@ def simulated_steps(run_dir, results_dir):
     return total
 
 
-def chain_stage(stage, wall_s, steps, rate, slots, results_dir):
-    """One stage of the chain: a row of CHAIN_TIME; its wall time, steps simulated and ideal time, and the chain's."""
+def chain_stage(stage, wall_s, steps, rate, slots, results_dir, seeds=""):
+    """One stage of the chain of these seeds: a row of CHAIN_TIME; its wall time, steps and ideal time, and the
+    chain's so far."""
     ideal = steps / (slots * rate)
     with open(os.path.join(results_dir, CHAIN_TIME), "a") as f:
-        header = "" if f.tell() else "stage,wall_s,steps,rate,slots\n"
-        f.write(header + f"{stage},{wall_s},{steps},{rate},{slots}\n")
+        header = "" if f.tell() else "stage,wall_s,steps,rate,slots,seeds\n"
+        f.write(header + f"{stage},{wall_s},{steps},{rate},{slots},{seeds}\n")
     ratio = f", wall / ideal {wall_s / ideal:.2f}" if ideal else ""
+    chain = next(row for row in chain_table(results_dir) if row[0] == "the chain" + (f", seeds {seeds}" * bool(seeds)))
     print(f"== {stage}: {wall_s / 60:.1f} min, {steps / 1e6:.2f} M environment steps, ideal {ideal / 60:.1f} min "
-          f"({slots} x {rate:.0f} steps/s){ratio}\n== the chain so far (every row of {CHAIN_TIME}): "
-          + ", ".join(chain_table(results_dir)[-1][1:5]), flush=True)
+          f"({slots} x {rate:.0f} steps/s){ratio}\n== the chain so far (its rows of {CHAIN_TIME}): "
+          + ", ".join(chain[1:5]), flush=True)
 
 
 def chain_table(results_dir):
-    """CHAIN_TIME's rows summed per stage, and the whole chain: rows of the report's table."""
+    """CHAIN_TIME's rows summed per stage and per chain (the seeds it trained), then all chains: the report's rows."""
     rows, out = load(os.path.join(results_dir, CHAIN_TIME)), []
-    stages = list(dict.fromkeys(r["stage"] for r in rows))
-    for stage in stages + ["the chain"] if rows else []:
-        mine = [r for r in rows if stage in (r["stage"], "the chain")]
+    def of(seeds, stage=None):  # the rows of one chain, or of one of its stages
+        return [r for r in rows if (r.get("seeds") or "") == seeds and stage in (None, r["stage"])]
+    groups, chains = [], list(dict.fromkeys(r.get("seeds") or "" for r in rows))
+    for seeds in chains:
+        name = f", seeds {seeds}" if seeds else ""
+        groups += [(stage + name, of(seeds, stage)) for stage in dict.fromkeys(r["stage"] for r in of(seeds))]
+        groups.append(("the chain" + name, of(seeds)))
+    for label, mine in groups + ([("all chains", rows)] if len(chains) > 1 else []):
         wall, steps = sum(float(r["wall_s"]) for r in mine), sum(int(r["steps"]) for r in mine)
         ideal = sum(int(r["steps"]) / (int(r["slots"]) * float(r["rate"])) for r in mine)
         scaled = sum(float(r["wall_s"]) * float(r["rate"]) / REFERENCE_RATE for r in mine)
         rates = sorted({f"{float(r['rate']):.0f}" for r in mine})
-        out.append([stage, f"{wall / 60:.1f} min", f"{steps / 1e6:.2f} M", f"{ideal / 60:.1f} min",
+        out.append([label, f"{wall / 60:.1f} min", f"{steps / 1e6:.2f} M", f"{ideal / 60:.1f} min",
                     f"{wall / ideal:.2f}" if ideal else "-", f"{scaled / 60:.1f} min", " / ".join(rates)])
     return out
 
@@ -298,9 +305,10 @@ def results_md(data, results_dir=""):
                    "each run on 2 cores: one worker a run, most of them two runs at a time):",
                    "motion | seed | stage 1 | stage 2", budget)
     if chain := chain_table(results_dir):
-        lines += table("The chain's time (run_all.sh's own measure, each stage on 2 cores with nothing else running): "
-                       "its wall time against the ideal, its environment steps / (slots x the policy steps/s of one "
-                       f"Go1Env, timed at the chain's start), and scaled to a machine where one Go1Env runs "
+        lines += table("The chain's time (run_all.sh's own measure, each stage on 2 cores with nothing else running), "
+                       "stage by stage for each chain (the seeds it trained): its wall time against the ideal, its "
+                       "environment steps / (slots x the policy steps/s of one Go1Env, timed at the chain's start), "
+                       "and scaled to a machine where one Go1Env runs "
                        f"{REFERENCE_RATE:,.0f} steps/s:", "stage | wall time | env steps | ideal | wall / ideal | "
                        "scaled | Go1Env [steps/s]", chain)
     return "\n".join(lines) + "\n"

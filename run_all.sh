@@ -51,7 +51,7 @@ took() {  # took STAGE: its wall time, steps simulated and ideal time, printed a
   if [ "$RATE" = 0 ]; then echo "== $1 took $((SECONDS - t0)) s (the chain so far: $SECONDS s)"; t0=$SECONDS; return; fi
   local now; now=$(steps)
   python -c 'import sys, report; report.chain_stage(sys.argv[1], int(sys.argv[2]), int(sys.argv[3]), float(sys.argv[4]),
-int(sys.argv[5]), sys.argv[6])' "$1" $((SECONDS - t0)) $((now - s0)) "$RATE" "$SLOTS" "$RESULTS_DIR"
+int(sys.argv[5]), sys.argv[6], sys.argv[7])' "$1" $((SECONDS - t0)) $((now - s0)) "$RATE" "$SLOTS" "$RESULTS_DIR" "$SEEDS"
   t0=$SECONDS s0=$now
 }
 reap() {  # forget the runs that ended; a failed one is remembered
@@ -104,25 +104,11 @@ train() {
     launch "$dir/stage$n.log" "${cmd[@]}" --workers 1 --run-dir "$dir/stage$n" --resume "${set[@]}" "$@"
   done
 }
-minutes() {  # minutes N LINES...: about how long these runs' budgets take on a 2-core CPU, $SLOTS at a time
-  if [ "$SMOKE" = 1 ] || [ $# -le 1 ]; then echo 0; return; fi
-  python -c 'import sys, ars, ppo
-slots, seeds, q1, q2, n, *lines = sys.argv[1:]
-quick = dict(max_env_steps=int(q1), finetune_steps=int(q2)) if int(q1) else {}  # the classroom run
-# measured on a 2-core CPU, two runs at a time: ARS about 1,300 environment steps/s per run, PPO about 950
-recipes = [(ars.RECIPES if n == "1" else ppo.RECIPES)[line.rsplit("_", 1)[0]] | quick for line in lines]
-secs = [r["max_env_steps"] / 1300 if n == "1" else (r["bc_steps"] + r["finetune_steps"]) / 950
-        for r in recipes]
-print(round(int(seeds) * sum(secs) / min(int(slots), len(lines) * int(seeds)) / 60))' "$SLOTS" "${#seeds[@]}" $Q "$@"
-}
 chosen() { local line; for line in "$@"; do if motion "$line"; then echo "$line"; fi; done; }
 for n in 1 2; do
   want "stage$n" || continue
-  lines=LINES$n chosen=($(chosen ${!lines})) later=0
-  if [ "$n" = 1 ] && want stage2; then later=$(minutes 2 $(chosen $LINES2)); fi
-  now=$(minutes "$n" "${chosen[@]}")
-  echo "== stage$n: ${#chosen[@]} lines x seeds $SEEDS, about $now min at 2-core speeds" \
-    "(the chain's training: about $((now + later)) min left)"
+  lines=LINES$n chosen=($(chosen ${!lines}))
+  echo "== stage$n: ${#chosen[@]} motions x seeds $SEEDS, $SLOTS runs at a time (each run prints its ETA)"
   for line in "${chosen[@]}"; do train "$n" "$line"; done
   wait_runs
   took "stage$n"

@@ -1163,6 +1163,11 @@ def test_the_chain_times_each_stage_against_its_ideal(tmp_path, capsys):
     rows = report.chain_table(str(res))  # summed per stage, then the whole chain; scaled to 2,000 steps/s:
     assert rows[0][:6] == ["stage1", "6.7 min", "2.40 M", "18.3 min", "0.36", "4.2 min"]
     assert rows[-1][0] == "the chain" and rows[-1][1:6] == rows[0][1:6]
+    report.chain_stage("stage1", 60, 120_000, 1000.0, 2, str(res), "1")  # the chain of seed 1: its own rows
+    assert "the chain so far (its rows of chain_time.csv): 1.0 min, 0.12 M" in capsys.readouterr().out
+    rows = {row[0]: row[1:3] for row in report.chain_table(str(res))}
+    assert rows["stage1, seeds 1"] == rows["the chain, seeds 1"] == ["1.0 min", "0.12 M"]
+    assert rows["the chain"] == ["6.7 min", "2.40 M"] and rows["all chains"] == ["7.7 min", "2.52 M"]
 
 
 # --- reliability: kills, determinism, dead workers, bad input ------------------------------------------
