@@ -107,11 +107,11 @@ CALF_RANGE = {True: (-2.5, -0.95), False: (-2.12, -0.95)}  # springs let the rob
 # --- termination (Sec. III-C) ------------------------------------------------------------------
 MIN_HEIGHT = 0.10  # [m]
 MIN_UPRIGHT = 0.85  # trunk z-axis . world z
+# --- what the metrics count as a jump, a flip and a landing --------------------------------------
 MIN_FLIGHT_TIME = 0.05  # [s] a flight shorter than this is not a jump
 FLIGHT_MIN_HDOT = 0.589  # [m/s] v/g > 0.06 s: a shuffle is not a jump (authors' guard)
 BACKFLIP_MIN_ROTATION = 2 * math.pi - 0.35  # [rad] backward rotation of a successful back-flip
-# not in the paper: a jump's trunk must also rise, because a fast crouch lifts all four feet for
-# more than 50 ms while the trunk falls, and would count (and set "distance")
+# not in the paper: a jump's trunk must rise too (a fast crouch lifts all four feet for 50 ms while it falls)
 MIN_FLIGHT_RISE = 0.02  # [m]
 LANDING_WINDOW = 0.1  # [s] after a touchdown that ends a flight of MIN_FLIGHT_TIME: where landing_force is read
 # [m] a pronk jump's apex over the standing height z0 (r_j's rise_min too): lower flights are a gait, not a pronk

@@ -1,10 +1,9 @@
 """Stage 2: PPO refines the stage-1 jump (paper Sec. II-B-2; its reward: Sec. III-D-2b).
 
 One network, two phases:
-  1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller (policy
-     + 3 Hz filter + selector) does in the same state, in DAgger rounds (Ross et al. 2011: the network drives from
-     round 2 on), with DART noise (Laskey et al. 2017) on the actions where the recipe has it (bc_noise). PPO on the
-     paper's imitation reward (Sec. II-B-2) never left the standing pose here.
+  1. the warm start, by behaviour cloning: the actor's mean regressed onto a_ars, what the stage-1 controller does in
+     the same state, in DAgger rounds (Ross et al. 2011), with DART noise (Laskey et al. 2017) where the recipe has
+     it (bc_noise). PPO on the paper's imitation reward (Sec. II-B-2) never left the standing pose here.
   2. fine-tuning: the dense reward, Eq. (8) with the terms of Eq. (9)-(12) and Table IV.
 The network sees the flight flag b (16-D observation) and acts alone: no selector, no filter.
 
@@ -44,28 +43,23 @@ torch.set_num_threads(1)
 
 
 # --- the recipe: one entry per task, the same for both robots and every seed --------------------
-# Not in the paper: behaviour cloning as the warm start, a small exploration std, the best-scored network kept, the
-# early stop, and the normaliser frozen after the cloning (moved by the clone's own rollouts, it lost the back-flip
-# clone its flips). h_until_landing: r_h pays nothing after the first landing (else the rigid jump in place learned a
-# second jump that crashed; NOTES: "Stage 2 (PPO)").
+# Not in the paper: the cloning as the warm start, a small exploration std, the best-scored network kept, the early
+# stop, the normaliser frozen after the cloning (moved, it lost the back-flip clone its flips); h_until_landing: r_h
+# pays nothing after the first landing (else a second jump that crashed; NOTES: "Stage 2 (PPO)").
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
             critic_privileged=False, h_until_landing=True, bc_decay=False)
-# Stage 1's jump forward, pronk and flip fail under the cloning's action noise, and their clones learned the failures:
-# cloned without noise, the best-scored round kept (NOTES: "Recipes", the noise-free cloning).
+# cloned without action noise, the best-scored round kept: stage 1 fails under noise, and its clone learnt it (NOTES)
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
-    # r_d pays the first flight's length at its touchdown, and the travel tells V whether that is still to come; after
-    # the noise-free clone the score climbs slowly, so it waits 30 scorings (NOTES: "Recipes")
+    # the critic sees the travel (r_d pays at the first touchdown); the score climbs slowly: 30 scorings (NOTES)
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
-    # as jump forward (the critic sees the travel), r_h pays every jump; half the budget: the probes' best networks
-    # came by 0.45 M steps (NOTES: "Before the final retraining", the pronk)
+    # as jump forward, r_h pays every jump; 1 M steps: the best came by 0.45 M (NOTES: "Before the final retraining")
     "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30,
                                       finetune_steps=1_000_000),
-    # cloned in 15 longer rounds of 40 epochs, each fit's lr falling from 1e-3 to 0, to learn the tuck's few steps;
-    # fine-tuned at std 0.01 and lr 2e-5 (higher: no flips), on 16 k-step rollouts and 32 scoring episodes
-    # (NOTES: "Back-flip")
+    # 15 longer cloning rounds, each fit's lr falling from 1e-3 to 0, to learn the tuck's few steps; fine-tuned at std
+    # 0.01 and lr 2e-5 (higher: no flips), on 16 k-step rollouts and 32 scoring episodes (NOTES: "Back-flip")
     "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=40, bc_decay=True, patience=10,
                                          lr=2e-5, log_std_init=-4.6, rollout_steps=16384, finetune_steps=600_000,
                                          select_every=1, select_episodes=32, critic_privileged=True,
@@ -135,9 +129,8 @@ def gae(rewards_, values, last_value, gamma, lam):
 
 
 def last_value(task, truncated, v_T):
-    """GAE's V(s_T): 0 after an early end (a true end); at the time limit V(s_T), unless the task pays its end bonus
-    there (rewards.TIME_LIMIT_BONUS). Then the time limit is the task's end too: V(s_T), extrapolated from states whose
-    value holds the bonus, would count it a second time."""
+    """GAE's V(s_T): 0 after an early end; at the time limit V(s_T), unless the task pays its end bonus there
+    (rewards.TIME_LIMIT_BONUS): V(s_T), learnt from states whose value holds the bonus, would count it twice."""
     return v_T if truncated and task not in rewards.TIME_LIMIT_BONUS else 0.0
 
 
@@ -169,8 +162,7 @@ PROGRESS_FIELDS = ["update", "env_steps", "sim_steps", "wall_time", "mean_return
 
 
 class RolloutWorker:
-    """The training world of a config dict c, on c's rewards, and its stage-1 controller (the cloning teacher;
-    switches: the stage-1 file's low_pass and selector). Each episode is reset with its own seed."""
+    """The training world of a config dict c, on c's rewards, and its stage-1 controller (the cloning's teacher)."""
 
     def __init__(self, c, stage1_params, switches=None):
         springs = go1_env.SpringParams(**c["spring_params"]) if c["spring_params"] else None
@@ -184,8 +176,8 @@ class RolloutWorker:
         return np.concatenate([s, extra]) if self.c["critic_privileged"] else s
 
     def episode(self, job):
-        """One episode. phase: finetune (the network acts), teacher (stage 1 acts: cloning data), student (the
-        network acts and stage 1 labels: DAgger) or select (the network's mean action, as policy.npz acts)."""
+        """One episode. phase: finetune (the network acts), teacher (stage 1 acts), student (the network acts, stage 1
+        labels: DAgger) or select (the network's mean action, as policy.npz acts)."""
         actor, critic, log_std, mean, std, phase, seed = job
         rng, std_a = np.random.default_rng([seed, 2]), np.exp(log_std)  # action noise, apart from the world's streams
         obs, info = self.env.reset(seed=seed)
@@ -229,19 +221,17 @@ def episode_means(parts):  # the mean over a rollout's episodes of each of their
 
 
 def select_score(pool, model, norm, cfg):
-    """Mean dense return of the mean action on select_episodes fixed episodes (seeds of their own); -> (it, their
-    env steps)."""
+    """-> (the mean action's mean dense return on select_episodes fixed episodes, their env steps)."""
     seeds = [common.train_seed(cfg.seed, "ppo_select", e) for e in range(cfg.select_episodes)]
     parts = collect(pool, model, norm, "select", seeds)
     return episode_means(parts)["return"], sum(len(p["rewards"]) for p in parts)
 
 
 def behaviour_cloning(cfg, model, norm, pool, bc, checkpoint):
-    """Not in the paper: the actor's mean regressed onto the stage-1 actions in DAgger rounds (Ross et al. 2011),
-    each refitting on all data so far (cloned alone, the network lets a knee touch the ground; PPO then makes it land
-    safely). With bc_select the best-scored round's network and normaliser are kept and its score returned: a refit
-    can lose what the round before learnt (NOTES: "Stage 2 (PPO)", DAgger rounds). bc: the cloning's state (round,
-    data, optimiser, best round), which checkpoint() saves after each round; a resumed run goes on with the next one."""
+    """Not in the paper: the actor's mean regressed onto the stage-1 actions in DAgger rounds, each refitting on all
+    data so far. With bc_select the best-scored round's network and normaliser are kept and its score returned: a refit
+    can lose what the round before learnt (NOTES: "Stage 2 (PPO)", DAgger rounds). bc: the cloning's state, which
+    checkpoint() saves after each round; a resumed run goes on with the next one."""
     t0 = time.time()
     bc_opt = torch.optim.Adam(model.actor.parameters(), lr=1e-3)
     if "optimizer" in bc:
@@ -379,9 +369,8 @@ def train(cfg):
                 st["scores"] = [clone_score]
                 keep(clone_score)
             save_checkpoint()  # a kill from here on resumes after the cloning
-        print(f"columns: err = action error against stage 1; R = return, height (standing: "
-              f"{go1_env.STANDING_Z[cfg.robot]:.2f} m), d = forward travel, ok = success: means over the rollout's "
-              f"episodes; std = exploration std; select = the mean action's score on fixed episodes", flush=True)
+        print(f"columns: err = action error against stage 1; R, height (standing {go1_env.STANDING_Z[cfg.robot]:.2f} "
+              "m), d (travel), ok (success): the rollout's means; select = the mean action's score", flush=True)
         t_eta, n_eta = time.time(), st["env_steps"]  # the ETA of the PPO updates, not of the cloning
         while st["env_steps"] < cfg.finetune_steps and not early_stop(st["scores"], cfg.patience):
             seeds = (common.train_seed(cfg.seed, "ppo_rollout", 1, st["update"], j) for j in itertools.count())
