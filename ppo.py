@@ -48,16 +48,17 @@ torch.set_num_threads(1)
 # pays nothing after the first landing (else a second jump that crashed; NOTES: "Stage 2 (PPO)").
 JUMP = dict(bc_steps=100_000, bc_rounds=5, bc_epochs=10, bc_noise=0.05, bc_select=False, log_std_init=-2.5,
             finetune_steps=2_000_000, rollout_steps=4096, lr=2e-4, select_every=10, select_episodes=8, patience=15,
-            critic_privileged=False, h_until_landing=True, bc_decay=False)
+            critic_privileged=False, critic_roll=False, h_until_landing=True, bc_decay=False)
 # cloned without action noise, the best-scored round kept: stage 1 fails under noise, and its clone learnt it (NOTES)
 NOISE_FREE = dict(bc_noise=0.0, bc_select=True)
 RECIPES = {
     "jump_in_place": JUMP,
     # the critic sees the travel (r_d pays at the first touchdown); the score climbs slowly: 30 scorings (NOTES)
     "jump_forward": JUMP | NOISE_FREE | dict(critic_privileged=True, patience=30),
-    # as jump forward, r_h pays every jump; 1 M steps: the best came by 0.45 M (NOTES: "Before the final retraining")
-    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, h_until_landing=False, patience=30,
-                                      finetune_steps=1_000_000),
+    # as jump forward, r_h pays every jump; the critic also sees the roll, which ends its falls; std 0.03; 1 M steps:
+    # the best came by 0.45 M (NOTES: "Before the final retraining")
+    "pronk": JUMP | NOISE_FREE | dict(critic_privileged=True, critic_roll=True, h_until_landing=False, patience=30,
+                                      log_std_init=-3.5, finetune_steps=1_000_000),
     # 15 longer cloning rounds, each fit's lr falling from 1e-3 to 0, to learn the tuck's few steps; fine-tuned at std
     # 0.01 and lr 2e-5 (higher: no flips), on 16 k-step rollouts and 32 scoring episodes (NOTES: "Back-flip")
     "backflip": JUMP | NOISE_FREE | dict(bc_steps=450_000, bc_rounds=15, bc_epochs=40, bc_decay=True, patience=10,
@@ -68,6 +69,11 @@ RECIPES = {
 # Not in the paper: critic_privileged also gives the value network the forward travel x - x0 [m], the forward
 # velocity [m/s] and the elapsed fraction of the episode, because V depends on them where r_d pays a distance.
 PRIVILEGED = 3
+ROLL = 2  # critic_roll: the trunk's roll [rad] and its rate about the world x axis [rad/s], unseen by the actor
+
+
+def critic_extra(c):  # the value network's inputs beyond the observation, for a config (dict) c
+    return (PRIVILEGED + ROLL * c["critic_roll"]) if c["critic_privileged"] else 0
 
 
 # Not in the recipes: PPO's own settings (Sec. IV-A: gamma 0.999, clip 0.1, [64, 64] networks; its "batch size 4096"
@@ -171,8 +177,11 @@ class RolloutWorker:
                                      h_until_landing=c["h_until_landing"], reward_c=c.get("rewards"))
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"], **(switches or {}))
 
-    def critic_input(self, s, info):  # critic_privileged: also x - x0, vx and t / T (PRIVILEGED)
+    def critic_input(self, s, info):  # critic_privileged: also x - x0, vx and t / T (PRIVILEGED); critic_roll: ROLL
         extra = [info["pos"][0] - self.env.x0, info["vel"][0], info["t"] / self.env.max_steps]
+        if self.c["critic_roll"]:
+            env = self.env
+            extra += [env.p.getEulerFromQuaternion(env.orn)[0], env.p.getBaseVelocity(env.robot_id)[1][0]]
         return np.concatenate([s, extra]) if self.c["critic_privileged"] else s
 
     def episode(self, job):
@@ -317,6 +326,7 @@ def train(cfg):
             (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
             (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and select_every "
              "(the fine-tuned networks must be scored too)"),
+            (cfg.critic_roll and not cfg.critic_privileged, "critic_roll comes with critic_privileged"),
             (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"), "h_until_landing is for the "
              f"single jumps (jump_in_place, jump_forward), not {cfg.task}")))
     go1_env.robot_springs(cfg.robot, vars(cfg))  # the spring flags, checked before the stage-1 file is read
@@ -326,7 +336,7 @@ def train(cfg):
     run_dir, config, resuming = common.start_run(cfg, 2, "checkpoint.pt", spring_params=go1_env.robot_config(springs),
                                                  rewards=rewards.STAGE2[cfg.task], init_sha256=stage1_meta["sha256"])
     torch.manual_seed(cfg.seed)
-    model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=PRIVILEGED if cfg.critic_privileged else 0)
+    model = ActorCritic(log_std_init=cfg.log_std_init, critic_extra=critic_extra(vars(cfg)))
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, eps=1e-5)
     norm = RunningNorm(OBS_DIM_FLIGHT)
     # checkpointed; env_steps: fine-tuning's (its budget), sim_steps: every simulated step, cloning and scoring too

@@ -687,7 +687,7 @@ def test_an_end_bonus_paid_at_the_time_limit_is_counted_once(task):
                                {"W": np.zeros((6, OBS_DIM)), "b": np.zeros(6), "obs_mean": np.zeros(OBS_DIM),
                                 "obs_std": np.ones(OBS_DIM)})
     worker.env.max_steps = 3
-    model = ppo.ActorCritic(critic_extra=ppo.PRIVILEGED if worker.c["critic_privileged"] else 0)
+    model = ppo.ActorCritic(critic_extra=ppo.critic_extra(worker.c))
     critic = ppo.numpy_weights(model.critic)
     critic[-1] = (np.zeros_like(critic[-1][0]), np.array([v_T]))
     out = worker.episode((ppo.numpy_weights(model.actor), critic, np.full(6, -5.0), np.zeros(16), np.ones(16),
@@ -752,8 +752,22 @@ def test_ppo_privileged_critic_sees_travel_and_time(tmp_path):
     plain = ppo.RolloutWorker(dict(cfg, critic_privileged=False), params)
     _, info = plain.env.reset(seed=7)
     assert np.array_equal(plain.critic_input(np.ones(dim), info), np.ones(dim))
-    worker.env.close()
-    plain.env.close()
+    # critic_roll (the pronk's): also the trunk's roll and its rate about x, here after a push to 0.3 rad, 2 rad/s
+    rolled = ppo.RolloutWorker(dict(cfg, critic_roll=True), params)
+    assert ppo.critic_extra(rolled.c) == ppo.PRIVILEGED + 2 and ppo.critic_extra(plain.c) == 0
+    env = rolled.env
+    env.reset(seed=7)
+    pos = env.p.getBasePositionAndOrientation(env.robot_id)[0]
+    env.p.resetBasePositionAndOrientation(env.robot_id, pos, env.p.getQuaternionFromEuler([0.3, 0.0, 0.0]))
+    env.p.resetBaseVelocity(env.robot_id, [0, 0, 0], [2.0, 0, 0])
+    _, _, _, _, info = env.step(env.home_action)
+    x, y, z, w = env.p.getBasePositionAndOrientation(env.robot_id)[1]
+    roll = math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y))  # the roll of a quaternion, by hand
+    c = rolled.critic_input(np.ones(dim), info)
+    assert c.shape == (dim + 5,) and c[-2] == pytest.approx(roll) and roll == pytest.approx(0.3, abs=0.05)
+    assert c[-1] == env.p.getBaseVelocity(env.robot_id)[1][0] and abs(c[-1]) > 0.1  # one step after the push
+    for w_ in (worker, plain, rolled):
+        w_.env.close()
 
 
 def test_ppo_end_to_end(tmp_path):
@@ -2113,7 +2127,7 @@ DELETED_SETTINGS = {"reward": "", "rand_level": 1.0, "policy": "linear", "d_flig
                     "imitation_steps": 0, "freeze_norm": True, "gamma_imitation": 0.9, "imitation_target": 0.1,
                     "w_a": 0.1, "w_b": 2.0}
 # a run from before a setting came: its value then
-ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False}}
+ADDED_SETTINGS = {1: {"low_pass": True, "selector": True, "hidden": 0}, 2: {"bc_decay": False, "critic_roll": False}}
 
 
 def test_the_committed_runs_of_a_task_share_one_recipe():
