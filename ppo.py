@@ -73,7 +73,7 @@ ROLL = 2  # critic_roll: the trunk's roll [rad] and its rate about the world x a
 
 
 def critic_extra(c):  # the value network's inputs beyond the observation, for a config (dict) c
-    return (PRIVILEGED + ROLL * c["critic_roll"]) if c["critic_privileged"] else 0
+    return PRIVILEGED * c["critic_privileged"] + ROLL * c["critic_roll"]
 
 
 # Not in the recipes: PPO's own settings (Sec. IV-A: gamma 0.999, clip 0.1, [64, 64] networks; its "batch size 4096"
@@ -178,11 +178,12 @@ class RolloutWorker:
         self.teacher = Stage1Controller(stage1_params, self.env.home_action, c["task"], **(switches or {}))
 
     def critic_input(self, s, info):  # critic_privileged: also x - x0, vx and t / T (PRIVILEGED); critic_roll: ROLL
-        extra = [info["pos"][0] - self.env.x0, info["vel"][0], info["t"] / self.env.max_steps]
+        env, extra = self.env, []
+        if self.c["critic_privileged"]:
+            extra += [info["pos"][0] - env.x0, info["vel"][0], info["t"] / env.max_steps]
         if self.c["critic_roll"]:
-            env = self.env
             extra += [env.p.getEulerFromQuaternion(env.orn)[0], env.p.getBaseVelocity(env.robot_id)[1][0]]
-        return np.concatenate([s, extra]) if self.c["critic_privileged"] else s
+        return np.concatenate([s, extra]) if extra else s
 
     def episode(self, job):
         """One episode. phase: finetune (the network acts), teacher (stage 1 acts), student (the network acts, stage 1
@@ -326,7 +327,6 @@ def train(cfg):
             (not cfg.init, "--init STAGE1_POLICY is required: stage 2 starts from a stage-1 policy file"),
             (cfg.bc_select and not (cfg.select_every and cfg.bc_steps), "bc_select needs bc_steps and select_every "
              "(the fine-tuned networks must be scored too)"),
-            (cfg.critic_roll and not cfg.critic_privileged, "critic_roll comes with critic_privileged"),
             (cfg.h_until_landing and cfg.task not in ("jump_in_place", "jump_forward"), "h_until_landing is for the "
              f"single jumps (jump_in_place, jump_forward), not {cfg.task}")))
     go1_env.robot_springs(cfg.robot, vars(cfg))  # the spring flags, checked before the stage-1 file is read
