@@ -167,6 +167,10 @@ def simulated_steps(run_dir, results_dir):
     return total
 
 
+def of_seeds(seeds):  # the label's end for a chain of these seeds ("" for a row without seeds)
+    return f", seeds {seeds}" if seeds else ""
+
+
 def chain_stage(stage, wall_s, steps, rate, slots, results_dir, seeds=""):
     """One stage of the chain of these seeds: a row of CHAIN_TIME; its wall time, steps and ideal time, and the
     chain's so far."""
@@ -175,7 +179,7 @@ def chain_stage(stage, wall_s, steps, rate, slots, results_dir, seeds=""):
         header = "" if f.tell() else "stage,wall_s,steps,rate,slots,seeds\n"
         f.write(header + f"{stage},{wall_s},{steps},{rate},{slots},{seeds}\n")
     ratio = f", wall / ideal {wall_s / ideal:.2f}" if ideal else ""
-    chain = next(row for row in chain_table(results_dir) if row[0] == "the chain" + (f", seeds {seeds}" * bool(seeds)))
+    chain = next(row for row in chain_table(results_dir) if row[0] == "the chain" + of_seeds(seeds))
     print(f"== {stage}: {wall_s / 60:.1f} min, {steps / 1e6:.2f} M environment steps, ideal {ideal / 60:.1f} min "
           f"({slots} x {rate:.0f} steps/s){ratio}\n== the chain so far (its rows of {CHAIN_TIME}): "
           + ", ".join(chain[1:5]), flush=True)
@@ -188,7 +192,7 @@ def chain_table(results_dir):
         return [r for r in rows if (r.get("seeds") or "") == seeds and stage in (None, r["stage"])]
     groups, chains = [], list(dict.fromkeys(r.get("seeds") or "" for r in rows))
     for seeds in chains:
-        name = f", seeds {seeds}" if seeds else ""
+        name = of_seeds(seeds)
         groups += [(stage + name, of(seeds, stage)) for stage in dict.fromkeys(r["stage"] for r in of(seeds))]
         groups.append(("the chain" + name, of(seeds)))
     for label, mine in groups + ([("all chains", rows)] if len(chains) > 1 else []):
